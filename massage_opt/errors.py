@@ -1,0 +1,183 @@
+"""Exceptions of massage_opt: one root, specific subclasses that carry the offending values.
+
+Every error a user can trigger with bad input or an impossible request is a subclass of
+:class:`MassageOptError`, so ``except MassageOptError`` catches all of them, and each
+subclass keeps the values that caused it as attributes (for programs) and says in its
+message what was wrong and what would work (for people).
+
+Subclasses also inherit from the matching built-in (``ValueError``, ``KeyError``...)
+where one fits, so generic code that catches those keeps working.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+
+class MassageOptError(Exception):
+    """Root of every exception raised by massage_opt."""
+
+
+class InvalidInput(MassageOptError, ValueError):
+    """A value handed to the library is malformed: NaN, wrong shape, wrong sign...
+
+    Attributes:
+        name: Name of the argument or field.
+        value: The offending value (or a short description of it).
+        expected: What would have been accepted.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str) -> None:
+        self.name = name
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{name}={_short(value)} is invalid: expected {expected}")
+
+
+class UnknownName(MassageOptError, KeyError):
+    """A name (technique, frame, region, arm, solver...) that the library does not know.
+
+    Attributes:
+        kind: What sort of name it is, e.g. ``"frame"``.
+        name: The unknown name.
+        known: The names that would have worked.
+    """
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.known = sorted(known)
+        super().__init__(f"unknown {kind} {name!r}; known: {', '.join(self.known)}")
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the whole message
+        return str(self.args[0])
+
+
+class UnknownFrame(UnknownName):
+    """A frame name that is not in the robot model."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        super().__init__("frame", name, known)
+
+
+class UnknownTechnique(UnknownName):
+    """A massage technique the library has no model for."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        super().__init__("technique", name, known)
+
+
+class ConfigurationError(InvalidInput):
+    """A joint configuration (or velocity...) of the wrong shape or with NaN/inf."""
+
+
+class LimitViolation(MassageOptError, ValueError):
+    """A value exceeds a limit (joint, force, speed...).
+
+    Attributes:
+        quantity: What is limited, e.g. ``"joint_3 velocity"``.
+        value: The value found.
+        limit: The limit it broke.
+        where: Optional location (sample index, time) of the violation.
+    """
+
+    def __init__(self, quantity: str, value: float, limit: float, where: str = "") -> None:
+        self.quantity = quantity
+        self.value = value
+        self.limit = limit
+        self.where = where
+        at = f" at {where}" if where else ""
+        super().__init__(f"{quantity} = {value:.6g} exceeds its limit {limit:.6g}{at}")
+
+
+class UnreachablePose(MassageOptError, ValueError):
+    """Inverse kinematics found no configuration for a pose within the joint limits.
+
+    Attributes:
+        frame: The tool frame.
+        position_error: Remaining position error [m].
+        rotation_error: Remaining rotation error [rad].
+    """
+
+    def __init__(self, frame: str, position_error: float, rotation_error: float) -> None:
+        self.frame = frame
+        self.position_error = position_error
+        self.rotation_error = rotation_error
+        super().__init__(
+            f"pose of frame {frame!r} is out of reach within the joint limits: best residual "
+            f"{position_error * 1e3:.2f} mm, {rotation_error:.3g} rad; move the target closer "
+            f"to the base or relax its orientation"
+        )
+
+
+class InfeasibleTechnique(MassageOptError, ValueError):
+    """A technique's requested timing/amplitude cannot be met within the arm's limits.
+
+    Attributes:
+        technique: Technique name.
+        requested: The request, e.g. ``{"frequency": 2.79, "amplitude": 0.165}``.
+        achievable: What the arm can do, e.g. the fastest feasible frequency at the
+            requested amplitude and the largest amplitude at the requested frequency.
+    """
+
+    def __init__(
+        self, technique: str, requested: dict[str, float], achievable: dict[str, float]
+    ) -> None:
+        self.technique = technique
+        self.requested = dict(requested)
+        self.achievable = dict(achievable)
+        req = ", ".join(f"{k}={v:.4g}" for k, v in self.requested.items())
+        ach = ", ".join(f"{k}={v:.4g}" for k, v in self.achievable.items())
+        super().__init__(
+            f"{technique}: requested {req} is infeasible within the arm's limits; "
+            f"achievable: {ach} (pass accept_nearest=True to plan the nearest feasible motion)"
+        )
+
+
+class SolverFailure(MassageOptError, RuntimeError):
+    """A numerical solver (OCP, TOPPRA, Ruckig) did not return a usable solution."""
+
+    def __init__(self, solver: str, status: str, hint: str = "") -> None:
+        self.solver = solver
+        self.status = status
+        super().__init__(f"{solver} failed with status {status!r}" + (f"; {hint}" if hint else ""))
+
+
+class FileFormatError(MassageOptError, ValueError):
+    """A file (recording, problem, trajectory) is malformed.
+
+    Attributes:
+        path: The file.
+        problem: What is wrong with it.
+    """
+
+    def __init__(self, path: Any, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class SafetyViolation(MassageOptError):
+    """A plan or a command would exceed a safety limit (force, pressure, speed)."""
+
+
+def _short(value: Any, width: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+__all__ = [
+    "ConfigurationError",
+    "FileFormatError",
+    "InfeasibleTechnique",
+    "InvalidInput",
+    "LimitViolation",
+    "MassageOptError",
+    "SafetyViolation",
+    "SolverFailure",
+    "UnknownFrame",
+    "UnknownName",
+    "UnknownTechnique",
+    "UnreachablePose",
+]
