@@ -1,0 +1,66 @@
+"""Joint limits of an arm: position, velocity, acceleration and jerk, per joint."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ._validate import finite_array
+from .errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Symmetric derivative limits and position bounds of ``n`` joints.
+
+    Attributes:
+        lower: Lower position bound per joint [rad] (or [m] for prismatic joints).
+        upper: Upper position bound per joint [rad].
+        velocity: Maximum |velocity| per joint [rad/s].
+        acceleration: Maximum |acceleration| per joint [rad/s^2].
+        jerk: Maximum |jerk| per joint [rad/s^3].
+        names: Joint names, in the order of the arrays.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    names: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        n = len(np.atleast_1d(self.lower))
+        for name in ("lower", "upper", "velocity", "acceleration", "jerk"):
+            raw = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,))
+            arr = finite_array(name, raw, (n,)).copy()
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+        for name in ("velocity", "acceleration", "jerk"):
+            arr = getattr(self, name)
+            if np.any(arr <= 0):
+                raise InvalidInput(name, arr.tolist(), "positive limits (they are magnitudes)")
+        if np.any(self.lower >= self.upper):
+            raise InvalidInput("lower", self.lower.tolist(), "lower < upper for every joint")
+        names = tuple(self.names) or tuple(f"joint_{i + 1}" for i in range(n))
+        if len(names) != n:
+            raise InvalidInput("names", names, f"{n} joint names")
+        object.__setattr__(self, "names", names)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.lower)
+
+    def scaled(self, velocity: float = 1.0, acceleration: float = 1.0, jerk: float = 1.0) -> JointLimits:
+        """Return a copy with the derivative limits multiplied by the given factors (each > 0)."""
+        for name, k in (("velocity", velocity), ("acceleration", acceleration), ("jerk", jerk)):
+            if not k > 0:
+                raise InvalidInput(f"{name} scale", k, "a factor > 0")
+        return replace(
+            self,
+            velocity=self.velocity * velocity,
+            acceleration=self.acceleration * acceleration,
+            jerk=self.jerk * jerk,
+        )
