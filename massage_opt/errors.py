@@ -162,6 +162,64 @@ class SafetyViolation(MassageOptError):
     """A plan or a command would exceed a safety limit (force, pressure, speed)."""
 
 
+class ForceLimitExceeded(SafetyViolation, ValueError):
+    """A plan asks for more contact force than a body region allows (ISO/TS 15066 Annex A).
+
+    Attributes:
+        region: Body region name.
+        limit: The force the region allows for this tool [N] (after margins and patient limit).
+        requested: The force requested [N].
+        where: Optional location (sample index, time).
+    """
+
+    def __init__(self, region: str, limit: float, requested: float, where: str = "") -> None:
+        self.region = region
+        self.limit = limit
+        self.requested = requested
+        self.where = where
+        at = f" at {where}" if where else ""
+        super().__init__(
+            f"desired force {requested:.4g} N on region {region!r} exceeds its safety limit "
+            f"{limit:.4g} N{at}; lower the force or pick a region/tool that allows it"
+        )
+
+
+class SpeedLimitExceeded(SafetyViolation, ValueError):
+    """A plan moves the tool faster near the body than the safety limits allow.
+
+    Attributes:
+        region: Body region name under the tool.
+        limit: The speed allowed there [m/s].
+        requested: The tool speed the plan asks for [m/s].
+        where: Optional location (sample index, time).
+    """
+
+    def __init__(self, region: str, limit: float, requested: float, where: str = "") -> None:
+        self.region = region
+        self.limit = limit
+        self.requested = requested
+        self.where = where
+        at = f" at {where}" if where else ""
+        super().__init__(
+            f"tool speed {requested:.4g} m/s near region {region!r} exceeds its safety limit "
+            f"{limit:.4g} m/s{at}; slow the motion (longer duration) or raise the clearance"
+        )
+
+
+class ProblemError(FileFormatError):
+    """A problem file has an unknown key, a value of the wrong type or out of range.
+
+    Attributes:
+        key: Dotted key, e.g. ``"solver.knots"``.
+        allowed: What would have been accepted, e.g. ``"an integer in [10, 2000]"``.
+    """
+
+    def __init__(self, path: Any, key: str, problem: str, allowed: str = "") -> None:
+        self.key = key
+        self.allowed = allowed
+        super().__init__(path, f"{key}: {problem}" + (f"; allowed: {allowed}" if allowed else ""))
+
+
 def _short(value: Any, width: int = 60) -> str:
     text = repr(value)
     return text if len(text) <= width else text[: width - 3] + "..."
@@ -170,12 +228,15 @@ def _short(value: Any, width: int = 60) -> str:
 __all__ = [
     "ConfigurationError",
     "FileFormatError",
+    "ForceLimitExceeded",
     "InfeasibleTechnique",
     "InvalidInput",
     "LimitViolation",
     "MassageOptError",
+    "ProblemError",
     "SafetyViolation",
     "SolverFailure",
+    "SpeedLimitExceeded",
     "UnknownFrame",
     "UnknownName",
     "UnknownTechnique",
