@@ -1,0 +1,46 @@
+"""Timing: joint paths -> trajectories at the controller period (TOPPRA, Ruckig), checks, files.
+
+* :func:`retime` turns a path or plan into a :class:`Trajectory` sampled at the period
+  (a multiple of the Zu7's 8 ms servo period), verified against the joint limits;
+* :func:`min_duration` is TOPPRA's time-optimal duration of a path;
+* :func:`point_to_point`, :func:`through_waypoints` and :func:`session` make jerk-limited
+  approach / transition / retract moves and a whole session;
+* :class:`OnlineFilter` keeps streamed joint commands within the limits;
+* :meth:`Trajectory.check`, :meth:`Trajectory.to_csv`, :meth:`Trajectory.to_json` and
+  :func:`load_trajectory` check, write and read trajectories.
+"""
+
+from .path import JointPath, as_path
+from .retime import retime
+from .ruckig_retime import JointState, OnlineFilter, point_to_point, through_waypoints
+from .session import session
+from .toppra_retime import ToolSpeedLimit, min_duration
+from .trajectory import (
+    SERVO_PERIOD,
+    Trajectory,
+    TrajectoryCheck,
+    Violation,
+    concatenate,
+    load_trajectory,
+    validate_period,
+)
+
+__all__ = [
+    "SERVO_PERIOD",
+    "JointPath",
+    "JointState",
+    "OnlineFilter",
+    "ToolSpeedLimit",
+    "Trajectory",
+    "TrajectoryCheck",
+    "Violation",
+    "as_path",
+    "concatenate",
+    "load_trajectory",
+    "min_duration",
+    "point_to_point",
+    "retime",
+    "session",
+    "through_waypoints",
+    "validate_period",
+]

@@ -1,0 +1,151 @@
+"""A geometric joint path: waypoints, an optional path parameter, timing and desired force."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validate import finite_array
+from ..errors import InvalidInput
+
+# Consecutive waypoints closer than this [rad] count as the same point for chord length.
+_SAME_POINT = 1e-12
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """Waypoints of a joint path, validated.
+
+    Attributes:
+        q: Waypoints (N, n) [rad], N >= 2.
+        s: Path parameter of each waypoint (N,), strictly increasing [-]; default: the
+            knot times ``t`` when given, otherwise the waypoint index 0..N-1. (Chord length
+            is not the default: on a back-and-forth stroke it puts a cusp at each reversal,
+            where the spline's curvature, and so the sampled acceleration, blows up.)
+        f_d: Desired contact force at each waypoint (N,) [N], or None (0 everywhere).
+        t: Knot times (N,) [s] of a timed plan (strictly increasing), or None for a purely
+            geometric path. With ``t``, Ruckig retiming follows this timing.
+        dq: Joint velocities at the knots (N, n) [rad/s] of a timed plan, or None.
+        ddq: Joint accelerations at the knots (N, n) [rad/s^2] of a timed plan, or None.
+        joint_names: Joint names (may be empty: then the limits' names are used).
+        meta: JSON-serializable metadata carried into the trajectory.
+    """
+
+    q: np.ndarray
+    s: np.ndarray | None = None
+    f_d: np.ndarray | None = None
+    t: np.ndarray | None = None
+    dq: np.ndarray | None = None
+    ddq: np.ndarray | None = None
+    joint_names: tuple[str, ...] = ()
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        q = finite_array("q", self.q, (None, None))
+        if q.shape[0] < 2 or q.shape[1] < 1:
+            raise InvalidInput("q", f"array of shape {q.shape}", "shape (N, n) with N >= 2")
+        N, n = q.shape
+        t = None if self.t is None else finite_array("t", self.t, (N,))
+        if t is not None and np.any(np.diff(t) <= 0):
+            raise InvalidInput("t", "non-increasing knot times", "strictly increasing times [s]")
+        for name in ("dq", "ddq"):
+            value = getattr(self, name)
+            if value is not None:
+                if t is None:
+                    raise InvalidInput(name, "given without t", "knot times t with dq/ddq")
+                object.__setattr__(self, name, finite_array(name, value, (N, n)))
+        f_d = None if self.f_d is None else finite_array("f_d", self.f_d, (N,))
+        if self.s is not None:
+            s = finite_array("s", self.s, (N,))
+            if np.any(np.diff(s) <= 0):
+                raise InvalidInput("s", "non-increasing values", "a strictly increasing s")
+        elif t is not None:
+            s = t.copy()
+        else:
+            s = np.arange(N, dtype=float)
+        if t is None and np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= _SAME_POINT):
+            raise InvalidInput(
+                "q", "all waypoints equal", "at least two distinct waypoints (or knot times t)"
+            )
+        object.__setattr__(self, "q", q)
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "f_d", f_d)
+        names = tuple(str(j) for j in self.joint_names)
+        if names and len(names) != n:
+            raise InvalidInput("joint_names", names, f"{n} joint names or none")
+        object.__setattr__(self, "joint_names", names)
+        if not isinstance(self.meta, dict):
+            raise InvalidInput("meta", self.meta, "a dict")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.q.shape[1]
+
+    @property
+    def n_points(self) -> int:
+        """Number of waypoints N."""
+        return self.q.shape[0]
+
+    @property
+    def periodic(self) -> bool:
+        """True when the path ends where it starts (within 1e-9 rad), e.g. one technique cycle."""
+        return bool(np.max(np.abs(self.q[-1] - self.q[0])) <= 1e-9)
+
+    @property
+    def timed(self) -> bool:
+        """True when the path carries knot times ``t``."""
+        return self.t is not None
+
+    def force(self, s: np.ndarray) -> np.ndarray:
+        """Desired force [N] at path parameters ``s`` (linear interpolation; 0 if none)."""
+        s = np.asarray(s, dtype=float)
+        if self.f_d is None:
+            return np.zeros_like(s)
+        return np.interp(s, self.s, self.f_d)
+
+
+def as_path(path_or_plan: Any, n: int | None = None) -> JointPath:
+    """Return ``path_or_plan`` as a :class:`JointPath`.
+
+    Accepts a JointPath, an array of waypoints (N, n), or any object with ``.q`` and
+    optionally ``.t``, ``.dq``, ``.ddq``, ``.f_d``, ``.s``, ``.joint_names`` and ``.meta``
+    (e.g. the planner's ``Plan``).
+
+    Args:
+        path_or_plan: The path.
+        n: Expected number of joints, or None.
+
+    Raises:
+        InvalidInput: Not a path, or the wrong number of joints.
+    """
+    if isinstance(path_or_plan, JointPath):
+        path = path_or_plan
+    elif isinstance(path_or_plan, (np.ndarray, list, tuple)):
+        path = JointPath(q=np.asarray(path_or_plan, dtype=float))
+    elif hasattr(path_or_plan, "q"):
+        obj = path_or_plan
+        meta = getattr(obj, "meta", None)
+        path = JointPath(
+            q=obj.q,
+            s=getattr(obj, "s", None),
+            f_d=getattr(obj, "f_d", None),
+            t=getattr(obj, "t", None),
+            dq=getattr(obj, "dq", None) if getattr(obj, "t", None) is not None else None,
+            ddq=getattr(obj, "ddq", None) if getattr(obj, "t", None) is not None else None,
+            joint_names=tuple(getattr(obj, "joint_names", ()) or ()),
+            meta=dict(meta) if isinstance(meta, dict) else {},
+        )
+    else:
+        raise InvalidInput(
+            "path_or_plan", type(path_or_plan).__name__, "a JointPath, an (N, n) array or a Plan"
+        )
+    if n is not None and path.n != n:
+        raise InvalidInput("path_or_plan", f"{path.n} joints", f"{n} joints (as the limits)")
+    return path
+
+
+__all__ = ["JointPath", "as_path"]

@@ -1,0 +1,278 @@
+"""``retime()``: a joint path or plan -> a checked trajectory at the controller period."""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
+
+from .._validate import positive
+from ..errors import InvalidInput
+from ..limits import JointLimits
+from .path import JointPath, as_path
+from .ruckig_retime import through_waypoints, track
+from .toppra_retime import DEFAULT_GRID, ToolSpeedLimit, toppra_samples
+from .trajectory import Trajectory, validate_period
+
+logger = logging.getLogger(__name__)
+
+METHODS = ("ruckig", "toppra")
+
+#: Relative tolerance of the final check of every retimed trajectory [-].
+CHECK_TOL = 1e-6
+
+
+def retime(
+    path_or_plan: Any,
+    limits: JointLimits,
+    method: str = "toppra",
+    period: float = 0.008,
+    duration: float | None = None,
+    *,
+    tool_speed: ToolSpeedLimit | None = None,
+    n_grid: int = DEFAULT_GRID,
+    smooth: bool = True,
+    phase: str = "technique",
+    accept_nearest: bool = False,
+    max_tighten: int = 10,
+) -> Trajectory:
+    """Time-parameterize a joint path within the limits and sample it at the period.
+
+    Methods:
+
+    * ``"toppra"``: time-optimal (or, with ``duration``, TOPPRAsd) from rest to rest along
+      the path under joint velocity/acceleration limits and the optional tool-speed limit,
+      verified and tightened on the samples (see :mod:`.toppra_retime`). TOPPRA does not
+      limit jerk; with ``smooth=True`` (default) the path parameter is smoothed by a
+      moving average of width w (``meta["timing"]["smoothing_window"]``) chosen so that
+      the sampled jerk holds: the motion stays exactly on the path, starts and ends at
+      rest with zero acceleration, and lasts the TOPPRA duration plus w.
+    * ``"ruckig"``: a timed plan (with knot times ``t``) is followed with its own timing
+      (time-scaled to ``duration`` if given, and to a whole number of periods): exactly
+      where it respects the limits, as closely as jerk-limited motion allows elsewhere,
+      ending in its final state. An untimed path is a chain of rest-to-rest Ruckig moves
+      through its waypoints (for a few sparse waypoints).
+
+    Args:
+        path_or_plan: A :class:`JointPath`, an (N, n) array of waypoints [rad], or a plan
+            object with ``.q`` (N, n) and optionally ``.t`` [s], ``.dq``, ``.ddq``, ``.f_d``
+            [N], ``.meta``.
+        limits: Joint limits of the robot.
+        method: ``"toppra"`` or ``"ruckig"``.
+        period: Control period [s], a positive multiple of 8 ms.
+        duration: Requested duration [s] or None (TOPPRA: fastest; Ruckig: the plan's).
+        tool_speed: Optional Cartesian tool-speed limit (TOPPRA only).
+        n_grid: TOPPRA grid points.
+        smooth: Limit the jerk of a TOPPRA result (moving-average smoothing of the path
+            parameter; the motion stays on the path).
+        phase: Phase label of the samples.
+        accept_nearest: With a too-short ``duration``, return the fastest feasible timing
+            instead of raising :class:`~massage_opt.errors.InfeasibleTechnique`.
+        max_tighten: Maximum TOPPRA tightening rounds.
+
+    Returns:
+        A :class:`Trajectory` at ``period`` whose first and last positions are the path's;
+        ``meta["timing"]`` holds the diagnostics (method, solver status, durations [s],
+        solve time [s], tightening rounds, the check summary). It passes
+        ``check(limits, tol=1e-6)`` (without jerk for an unsmoothed TOPPRA result).
+
+    Raises:
+        InvalidInput: Bad method, period, path or duration.
+        InfeasibleTechnique: ``duration`` shorter than the time-optimal one.
+        SolverFailure: TOPPRA or Ruckig failed.
+        LimitViolation: The result still breaks a limit (e.g. the path leaves the joint
+            position bounds).
+    """
+    if method not in METHODS:
+        raise InvalidInput("method", method, f"one of {', '.join(METHODS)}")
+    if not isinstance(limits, JointLimits):
+        raise InvalidInput("limits", type(limits).__name__, "a JointLimits")
+    period = validate_period(period)
+    if duration is not None:
+        duration = positive("duration", duration)
+    if tool_speed is not None and method != "toppra":
+        raise InvalidInput(
+            "tool_speed",
+            "given with method='ruckig'",
+            "method='toppra' (Ruckig moves "
+            "have no Cartesian speed limit; lower the joint limits instead)",
+        )
+    path = as_path(path_or_plan, limits.n)
+    names = path.joint_names or limits.names
+    meta = jsonable(path.meta)
+    if method == "toppra":
+        traj, jerk_limited = _toppra(
+            path,
+            limits,
+            period,
+            duration,
+            tool_speed,
+            n_grid,
+            smooth,
+            phase,
+            accept_nearest,
+            max_tighten,
+            names,
+            meta,
+        )
+    elif path.timed:
+        traj, jerk_limited = _track_plan(path, limits, period, duration, phase, names, meta), True
+    else:
+        traj = through_waypoints(
+            path.q, limits, period, duration=duration, f_d=path.f_d, phase=phase, meta=meta
+        )
+        traj.joint_names = names
+        jerk_limited = True
+    result = traj.check(limits, tol=CHECK_TOL, jerk=jerk_limited)
+    traj.meta["timing"]["jerk_limited"] = jerk_limited
+    traj.meta["timing"]["check"] = result.summary()
+    traj.meta["timing"]["max_ratio"] = result.max_ratio
+    result.raise_if_failed()
+    return traj
+
+
+def _toppra(
+    path,
+    limits,
+    period,
+    duration,
+    tool_speed,
+    n_grid,
+    smooth,
+    phase,
+    accept_nearest,
+    max_tighten,
+    names,
+    meta,
+):
+    ts = toppra_samples(
+        path,
+        limits,
+        period,
+        duration=duration,
+        tool_speed=tool_speed,
+        n_grid=n_grid,
+        jerk=smooth,
+        max_tighten=max_tighten,
+        accept_nearest=accept_nearest,
+    )
+    k = len(ts.t)
+    info: dict[str, Any] = {
+        "method": "toppra",
+        "status": ts.parameterization.status,
+        "optimal_duration": ts.optimal_duration,
+        "requested_duration": duration,
+        "duration": (k - 1) * period,
+        "n_grid": ts.parameterization.n_grid,
+        "solve_time": ts.solve_time,
+        "tighten_rounds": ts.rounds,
+        "limit_scales": {
+            "velocity": ts.parameterization.scale_velocity,
+            "acceleration": ts.parameterization.scale_acceleration,
+            "tool_speed": ts.parameterization.scale_tool,
+        },
+        "smoothing_window": ts.window,
+        "time_stretch": ts.stretch,
+        "sampled_ratio": ts.max_ratio,
+    }
+    traj = Trajectory(
+        t=ts.t,
+        q=ts.q,
+        dq=ts.dq,
+        ddq=ts.ddq,
+        f_d=path.force(ts.s),
+        phase=np.full(k, phase, dtype=object),
+        period=period,
+        joint_names=names,
+        meta={**meta, "timing": info},
+    )
+    return traj, bool(smooth)
+
+
+def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -> Trajectory:
+    t_knots = path.t - path.t[0]
+    span = float(t_knots[-1])
+    want = span if duration is None else duration
+    k = max(int(round(want / period)), 1)
+    c = span / (k * period)  # plan time per trajectory time
+    tau = np.minimum(np.arange(k + 1) * period * c, span)
+    q, dq, ddq = reference(path, tau)
+    dq, ddq = dq * c, ddq * c**2
+    f_d = np.interp(tau, t_knots, path.f_d) if path.f_d is not None else np.zeros(k + 1)
+    tracked = track(q, dq, ddq, limits, period)
+    states, extra, lag = tracked.states, tracked.settle_samples, tracked.max_lag
+    f_d = np.r_[f_d, np.full(extra, f_d[-1])]
+    n_out = len(states.q)
+    info = {
+        "method": "ruckig",
+        "mode": "track plan timing",
+        "plan_duration": span,
+        "requested_duration": duration,
+        "time_scale": 1.0 / c,
+        "settle_samples": extra,
+        "max_lag": lag,
+        "end_at_rest": tracked.end_at_rest,
+        "exact": bool(extra == 0 and lag <= 1e-6),
+        "duration": (n_out - 1) * period,
+    }
+    return Trajectory(
+        t=np.arange(n_out) * period,
+        q=states.q,
+        dq=states.dq,
+        ddq=states.ddq,
+        f_d=f_d,
+        phase=np.full(n_out, phase, dtype=object),
+        period=period,
+        joint_names=names,
+        meta={**meta, "timing": info},
+    )
+
+
+def reference(path: JointPath, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States of a timed plan at plan times ``tau`` [s from its first knot]: quintic Hermite
+    through (q, dq, ddq) when given, cubic Hermite with dq, else a cubic spline (periodic
+    for a periodic path)."""
+    t = path.t - path.t[0]
+    if path.dq is not None and path.ddq is not None:
+        polys = [
+            BPoly.from_derivatives(t, np.stack([path.q[:, j], path.dq[:, j], path.ddq[:, j]], 1))
+            for j in range(path.n)
+        ]
+        out = [
+            np.column_stack([p.derivative(d)(tau) if d else p(tau) for p in polys])
+            for d in range(3)
+        ]
+        return out[0], out[1], out[2]
+    if path.dq is not None:
+        spl = CubicHermiteSpline(t, path.q, path.dq)
+    elif path.periodic and path.n_points > 3:
+        q = path.q.copy()
+        q[-1] = q[0]
+        spl = CubicSpline(t, q, bc_type="periodic")
+    else:
+        spl = CubicSpline(t, path.q)
+    return spl(tau), spl(tau, 1), spl(tau, 2)
+
+
+def jsonable(value: Any) -> Any:
+    """A JSON-serializable copy of ``value`` (numpy scalars/arrays become numbers/lists,
+    unknown objects their ``str``)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    return str(value)
+
+
+__all__ = ["CHECK_TOL", "METHODS", "jsonable", "reference", "retime"]
