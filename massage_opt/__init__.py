@@ -4,25 +4,6 @@ The public API, re-exported here; see the README for a tour. Each name also live
 module that defines it (``massage_opt.kinematics.frame_pose``...).
 """
 
-from .analysis import (
-    DEFAULT_RULE,
-    FEATURE_NAMES,
-    Cell,
-    Comparison,
-    Features,
-    FeatureWarning,
-    Spectrum,
-    ToleranceRule,
-    compare,
-    features,
-    spectrum,
-)
-from .analysis.plots import (
-    plot_recordings,
-)
-from .assembly import (
-    mount_hand,
-)
 from .errors import (
     ConfigurationError,
     FileFormatError,
@@ -40,6 +21,14 @@ from .errors import (
     UnknownTechnique,
     UnreachablePose,
 )
+from .limits import (
+    JointLimits,
+)
+from .robot import (
+    KNOWN_ARMS,
+    Robot,
+    load_robot,
+)
 from .kinematics import (
     CasadiKinematics,
     IKResult,
@@ -49,8 +38,41 @@ from .kinematics import (
     frame_pose,
     solve_ik,
 )
-from .limits import (
-    JointLimits,
+from .assembly import (
+    mount_hand,
+)
+from .reference import (
+    EXPERT,
+    FeatureRow,
+    PAPER_ROBOT,
+)
+from .analysis import (
+    Cell,
+    Comparison,
+    DEFAULT_RULE,
+    FEATURE_NAMES,
+    FeatureWarning,
+    Features,
+    Spectrum,
+    ToleranceRule,
+    compare,
+    features,
+    spectrum,
+)
+from .analysis.plots import (
+    plot_recordings,
+)
+from .techniques import (
+    BeatProfile,
+    ForceProfile,
+    PressProfile,
+    ProfileFit,
+    PushProfile,
+    TECHNIQUES,
+    VibrateProfile,
+    fit_profile,
+    fitted_profile,
+    force_profile,
 )
 from .recording import (
     Recording,
@@ -60,27 +82,23 @@ from .recording import (
     save_recording,
     synthesize_recording,
 )
-from .reference import (
-    EXPERT,
-    PAPER_ROBOT,
-    FeatureRow,
-)
-from .robot import (
-    KNOWN_ARMS,
-    Robot,
-    load_robot,
-)
-from .techniques import (
-    TECHNIQUES,
-    BeatProfile,
-    ForceProfile,
-    PressProfile,
-    ProfileFit,
-    PushProfile,
-    VibrateProfile,
-    fit_profile,
-    fitted_profile,
-    force_profile,
+from .timing import (
+    JointPath,
+    JointState,
+    OnlineFilter,
+    SERVO_PERIOD,
+    ToolSpeedLimit,
+    Trajectory,
+    TrajectoryCheck,
+    Violation,
+    concatenate,
+    load_trajectory,
+    min_duration,
+    point_to_point,
+    retime,
+    session,
+    through_waypoints,
+    validate_period,
 )
 
 __version__ = "0.1.0"
@@ -104,9 +122,12 @@ __all__ = [
     "InfeasibleTechnique",
     "InvalidInput",
     "JointLimits",
+    "JointPath",
+    "JointState",
     "KNOWN_ARMS",
     "LimitViolation",
     "MassageOptError",
+    "OnlineFilter",
     "PAPER_ROBOT",
     "PressProfile",
     "ProblemError",
@@ -114,6 +135,7 @@ __all__ = [
     "PushProfile",
     "Recording",
     "Robot",
+    "SERVO_PERIOD",
     "SafetyViolation",
     "SolverFailure",
     "Spectrum",
@@ -121,15 +143,20 @@ __all__ = [
     "TECHNIQUES",
     "TechniqueFit",
     "ToleranceRule",
+    "ToolSpeedLimit",
+    "Trajectory",
+    "TrajectoryCheck",
     "TwinCheck",
     "UnknownFrame",
     "UnknownName",
     "UnknownTechnique",
     "UnreachablePose",
     "VibrateProfile",
+    "Violation",
     "__version__",
     "check_twin",
     "compare",
+    "concatenate",
     "features",
     "fit_profile",
     "fit_technique",
@@ -139,10 +166,17 @@ __all__ = [
     "frame_pose",
     "load_recording",
     "load_robot",
+    "load_trajectory",
+    "min_duration",
     "mount_hand",
     "plot_recordings",
+    "point_to_point",
+    "retime",
     "save_recording",
+    "session",
     "solve_ik",
     "spectrum",
     "synthesize_recording",
+    "through_waypoints",
+    "validate_period",
 ]
