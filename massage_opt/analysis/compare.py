@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from ..errors import InvalidInput, UnknownTechnique
-from ..reference import EXPERT
+from .. import reference as _reference  # module, not names: reference imports features
 from .features import FEATURE_NAMES, FEATURE_UNITS
 
 FORCE_FEATURES = ("max", "min", "mean", "std")
@@ -169,7 +169,7 @@ class Comparison:
 
 def compare(
     measured: Mapping[str, Any],
-    reference: Mapping[str, Any] = EXPERT,
+    reference: Mapping[str, Any] | None = None,
     rule: ToleranceRule = DEFAULT_RULE,
 ) -> Comparison:
     """Compare measured features with a reference table, cell by cell.
@@ -178,7 +178,8 @@ def compare(
         measured: ``{technique: features}``; each value is a :class:`Features`, a
             :class:`~massage_opt.reference.FeatureRow`, or a mapping with the seven
             feature names (``FEATURE_NAMES``).
-        reference: ``{technique: features}`` of the same kinds; default Table I.
+        reference: ``{technique: features}`` of the same kinds; ``None`` (default) means
+            Table I (:data:`massage_opt.reference.EXPERT`).
         rule: The tolerance rule; default :data:`DEFAULT_RULE`.
 
     Returns:
@@ -190,6 +191,8 @@ def compare(
     """
     if not isinstance(measured, Mapping) or not measured:
         raise InvalidInput("measured", measured, "a non-empty mapping {technique: features}")
+    if reference is None:
+        reference = _reference.EXPERT
     cells = []
     for technique, row in measured.items():
         if technique not in reference:
