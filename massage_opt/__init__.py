@@ -4,6 +4,25 @@ The public API, re-exported here; see the README for a tour. Each name also live
 module that defines it (``massage_opt.kinematics.frame_pose``...).
 """
 
+from .analysis import (
+    DEFAULT_RULE,
+    FEATURE_NAMES,
+    Cell,
+    Comparison,
+    Features,
+    FeatureWarning,
+    Spectrum,
+    ToleranceRule,
+    compare,
+    features,
+    spectrum,
+)
+from .analysis.plots import (
+    plot_recordings,
+)
+from .assembly import (
+    mount_hand,
+)
 from .errors import (
     ConfigurationError,
     FileFormatError,
@@ -21,14 +40,6 @@ from .errors import (
     UnknownTechnique,
     UnreachablePose,
 )
-from .limits import (
-    JointLimits,
-)
-from .robot import (
-    KNOWN_ARMS,
-    Robot,
-    load_robot,
-)
 from .kinematics import (
     CasadiKinematics,
     IKResult,
@@ -38,41 +49,8 @@ from .kinematics import (
     frame_pose,
     solve_ik,
 )
-from .assembly import (
-    mount_hand,
-)
-from .reference import (
-    EXPERT,
-    FeatureRow,
-    PAPER_ROBOT,
-)
-from .analysis import (
-    Cell,
-    Comparison,
-    DEFAULT_RULE,
-    FEATURE_NAMES,
-    FeatureWarning,
-    Features,
-    Spectrum,
-    ToleranceRule,
-    compare,
-    features,
-    spectrum,
-)
-from .analysis.plots import (
-    plot_recordings,
-)
-from .techniques import (
-    BeatProfile,
-    ForceProfile,
-    PressProfile,
-    ProfileFit,
-    PushProfile,
-    TECHNIQUES,
-    VibrateProfile,
-    fit_profile,
-    fitted_profile,
-    force_profile,
+from .limits import (
+    JointLimits,
 )
 from .recording import (
     Recording,
@@ -82,11 +60,33 @@ from .recording import (
     save_recording,
     synthesize_recording,
 )
+from .reference import (
+    EXPERT,
+    PAPER_ROBOT,
+    FeatureRow,
+)
+from .robot import (
+    KNOWN_ARMS,
+    Robot,
+    load_robot,
+)
+from .techniques import (
+    TECHNIQUES,
+    BeatProfile,
+    ForceProfile,
+    PressProfile,
+    ProfileFit,
+    PushProfile,
+    VibrateProfile,
+    fit_profile,
+    fitted_profile,
+    force_profile,
+)
 from .timing import (
+    SERVO_PERIOD,
     JointPath,
     JointState,
     OnlineFilter,
-    SERVO_PERIOD,
     ToolSpeedLimit,
     Trajectory,
     TrajectoryCheck,

@@ -19,8 +19,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..errors import InvalidInput, UnknownTechnique
 from .. import reference as _reference  # module, not names: reference imports features
+from ..errors import InvalidInput, UnknownTechnique
 from .features import FEATURE_NAMES, FEATURE_UNITS
 
 FORCE_FEATURES = ("max", "min", "mean", "std")
