@@ -14,11 +14,11 @@ and committed; a test checks that it equals what the generator produces. Run
 from __future__ import annotations
 
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from ._io import write_text_atomic
 from .errors import FileFormatError, UnknownName
 
 URDF_DIR = Path(__file__).resolve().parent / "urdf"
@@ -103,24 +103,7 @@ def zu7_massage_text() -> str:
 
 def write_zu7_massage(path: str | os.PathLike[str] = ZU7_MASSAGE_URDF) -> Path:
     """Regenerate the committed combined Zu7 URDF (atomically) and return its path."""
-    return write_atomic(path, zu7_massage_text())
-
-
-def write_atomic(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``: a reader sees
-    the old file or the new one, never half of it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; this is a shared model file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, zu7_massage_text())
 
 
 def _parse(path: str | os.PathLike[str]) -> ET.Element:
@@ -230,7 +213,6 @@ __all__ = [
     "ZU7_MASSAGE_URDF",
     "ZU7_URDF",
     "mount_hand",
-    "write_atomic",
     "write_zu7_massage",
     "zu7_massage_text",
 ]

@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ._io import write_text_atomic
 from ._validate import finite_array, positive
 from .analysis.compare import DEFAULT_RULE, Comparison, ToleranceRule
 from .analysis.features import Features, features
@@ -132,17 +132,7 @@ def save_recording(rec: Recording, path: str | os.PathLike[str]) -> Path:
             lines.append(f"# {key}: {' '.join(str(value).splitlines())}")
     lines.append("time_s,force_N")
     body = "\n".join(f"{t:.6f},{f:.6f}" for t, f in zip(rec.t, rec.force, strict=True))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write("\n".join(lines) + "\n" + body + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, "\n".join(lines) + "\n" + body + "\n")
 
 
 def load_recording(path: str | os.PathLike[str]) -> Recording:

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ._io import write_text_atomic
 from ._validate import finite_array, positive
-from .assembly import FLANGE_LINK, HAND_URDF, ZU7_MASSAGE_URDF, mount_hand, write_atomic
+from .assembly import FLANGE_LINK, HAND_URDF, ZU7_MASSAGE_URDF, mount_hand
 from .errors import FileFormatError, InvalidInput, UnknownName
 from .limits import JointLimits
 
@@ -274,7 +275,7 @@ def _combined_urdf(arm: str, spec: _ArmSpec, cache_dir) -> Path:
     )
     path = _cache_dir(cache_dir) / f"{arm}_massage.urdf"
     if not (path.is_file() and path.read_text(encoding="utf-8") == text):
-        write_atomic(path, text)
+        write_text_atomic(path, text)
         logger.info("wrote combined URDF %s", path)
     return path
 

@@ -6,11 +6,11 @@ state is touched)."""
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._io import atomic_path
 from ..errors import InvalidInput
 from .features import spectrum
 
@@ -100,16 +100,8 @@ def _rows(recordings: Any) -> list[tuple[str, Recording]]:
 
 def _save(fig: Figure, path: Path) -> None:
     fmt = path.suffix.lstrip(".").lower() or "png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 __all__ = ["plot_recordings"]

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import sys
-import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -28,6 +26,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
+from .._io import write_text_atomic
 from ..analysis.compare import DEFAULT_RULE, Comparison, ToleranceRule, compare
 from ..analysis.features import FEATURE_NAMES, Features
 from ..errors import InvalidInput, UnknownTechnique
@@ -218,17 +217,7 @@ def write_fitted(path: Path = FITTED_JSON) -> dict[str, ProfileFit]:
         "profiles": {k: fit.profile.params for k, fit in fits.items()},
         "score": {k: f"{fit.comparison.score}/{fit.comparison.total}" for k, fit in fits.items()},
     }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2, sort_keys=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
     return fits
 
 

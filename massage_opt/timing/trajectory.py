@@ -26,13 +26,13 @@ import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._io import write_text_atomic
 from ..errors import FileFormatError, InvalidInput, LimitViolation
 from ..limits import JointLimits
 
@@ -552,16 +552,7 @@ def _atomic_write(path: str | os.PathLike, text: str) -> Path:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise InvalidInput("path", str(target), "a file in an existing folder")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
+    return write_text_atomic(target, text)
 
 
 def _check_header(p: Path, header: dict[str, Any]) -> tuple[float, tuple[str, ...], dict]:
