@@ -1,0 +1,84 @@
+"""``massage-opt plan TECHNIQUE``: plan one technique cycle with the OCP and write the plan
+(JSON) or, for ``.csv`` / ``--format trajectory``, the controller-rate session trajectory
+(approach, the problem's number of cycles, retract) at the 8 ms servo period."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import InvalidInput
+from ..problem import TECHNIQUES, load_problem
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "plan", help="plan a technique cycle (CasADi OCP) and write the plan or trajectory"
+    )
+    parser.add_argument("technique", help=f"technique, one of {', '.join(TECHNIQUES)}")
+    parser.add_argument("--problem", help="problem TOML file (default: the shipped one)")
+    parser.add_argument("--solver", choices=("ipopt", "fatrop"), help="OCP solver")
+    parser.add_argument("--knots", type=int, help="number of knots N over one cycle")
+    parser.add_argument(
+        "--accept-nearest", action="store_true",
+        help="if the request is infeasible, plan the nearest feasible motion",
+    )  # fmt: skip
+    parser.add_argument(
+        "--format", choices=("plan", "trajectory"),
+        help="plan (JSON) or trajectory (8 ms samples; CSV or JSON); default from --out",
+    )  # fmt: skip
+    parser.add_argument("--cycles", type=int, help="cycles in the trajectory (default: problem)")
+    parser.add_argument("--out", required=True, help="output file (.json or .csv)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..planner import plan
+
+    out = Path(args.out)
+    fmt = args.format or ("trajectory" if out.suffix.lower() == ".csv" else "plan")
+    if fmt == "plan" and out.suffix.lower() == ".csv":
+        raise InvalidInput("--out", str(out), "a .json file for --format plan")
+    if args.technique not in TECHNIQUES:
+        from ..errors import UnknownTechnique
+
+        raise UnknownTechnique(args.technique, TECHNIQUES)
+    problem = load_problem(args.problem or args.technique)
+    if problem.technique != args.technique:
+        raise InvalidInput(
+            "--problem", args.problem, f"a problem of technique {args.technique!r} "
+            f"(the file is a {problem.technique!r} problem)",
+        )  # fmt: skip
+    if args.knots is not None:
+        problem = problem.with_solver(knots=args.knots)
+    result = plan(problem, solver=args.solver, accept_nearest=args.accept_nearest or None)
+    meta = result.meta
+    note = ""
+    if meta.get("accepted_nearest"):
+        used, req = meta["used"], meta["requested"]
+        note = (
+            f" (nearest feasible: {used['frequency']:.3g} Hz, {used['amplitude'] * 100:.3g} cm"
+            f" instead of {req['frequency']:.3g} Hz, {req['amplitude'] * 100:.3g} cm)"
+        )
+    if fmt == "plan":
+        result.to_json(out)
+        what = f"plan, {len(result.t)} knots"
+    else:
+        from ..robot import load_robot
+        from ..timing import retime, session
+
+        robot = load_robot()
+        cycle = retime(result, robot.limits, method="ruckig", period=0.008)
+        n = args.cycles or problem.timing.cycles
+        traj = session(robot.q_home, cycle, n, robot.limits)
+        if out.suffix.lower() == ".csv":
+            traj.to_csv(out)
+        else:
+            traj.to_json(out)
+        what = f"trajectory, {len(traj.t)} samples at 8 ms, {n} cycles"
+    print(
+        f"{args.technique}: {result.status} ({result.solver}, {result.iterations} it, "
+        f"{result.solve_time * 1e3:.0f} ms), period {result.period:.3f} s, max violation "
+        f"{result.max_violation:.2g}{note} -> {out} ({what})"
+    )
+    return 0

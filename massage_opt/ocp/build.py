@@ -1,0 +1,312 @@
+"""Build the joint-space OCP of one technique cycle with CasADi ``Opti``.
+
+Decision variables, declared stage by stage (state, control, state, ...) so that fatrop's
+structure detection works: at each knot k = 0..N the state
+``x_k = [q, dq, ddq, q_0, dq_0, ddq_0, sigma]`` and, for k < N, the control ``u_k`` (joint
+jerk, constant over the interval, so the joint path is piecewise cubic and the dynamics
+are exact). ``[q_0, dq_0, ddq_0]`` is a copy of the first state carried along the horizon
+and ``sigma`` the template slack: both make the periodicity ``x_N = x_0`` and the
+cycle-wide slack stage-local, which is what fatrop can solve.
+
+The template (knot positions, tool axes, clearance bounds) and the knot interval are Opti
+parameters, so one built OCP serves every period and amplitude of the feasibility search
+and warm starts carry over (MEASURED.md: build once, change parameters).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from ..body import Scene
+from ..problem import Problem
+from .constraints import (
+    Constraint,
+    FlangeClearance,
+    JointAccelerationLimits,
+    JointJerkLimits,
+    JointPositionLimits,
+    JointVelocityLimits,
+    Stage,
+    SurfaceClearance,
+    TemplateOrientation,
+    TemplatePosition,
+    ToolCone,
+)
+from .costs import (
+    Cost,
+    JerkSmoothness,
+    PostureCentering,
+    TemplateSlack,
+    TemplateTracking,
+    ToolYaw,
+)
+from .template import Template
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class OCP:
+    """A built technique OCP, ready to solve (and re-solve with new parameters).
+
+    Attributes:
+        problem, robot, scene: What it was built from.
+        template: The current template (set with :meth:`set_template`).
+        knots: N, number of intervals over one cycle.
+        opti: The CasADi Opti problem.
+        X, U: State (N+1) and control (N) variables.
+        constraints, costs: The terms, in the order they were added.
+        q_centre: Centre posture [rad] (IK at the target).
+        build_time: Wall-clock time to build [s].
+        solver: ``"ipopt"`` or ``"fatrop"``.
+    """
+
+    problem: Problem
+    robot: Any
+    scene: Scene
+    template: Template
+    knots: int
+    opti: ca.Opti
+    X: list
+    U: list
+    params: dict[str, Any]
+    constraints: list[Constraint]
+    costs: list[Cost]
+    q_centre: np.ndarray
+    build_time: float
+    solver: str
+    cost_expr: Any = None
+    _solver_set: str = field(default="", repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of arm joints."""
+        return self.robot.nq
+
+    @property
+    def period(self) -> float:
+        """Cycle period [s] of the current template."""
+        return self.template.period
+
+    def knot_times(self) -> np.ndarray:
+        """Knot times t_0..t_N [s] (t_N = period)."""
+        return np.linspace(0.0, self.period, self.knots + 1)
+
+    def set_template(self, period: float | None = None, amplitude: float | None = None) -> None:
+        """Change the cycle period [s] and/or amplitude [m] (the OCP's parameters)."""
+        tpl = self.template
+        self.template = Template(
+            self.problem,
+            self.scene,
+            tpl.profile,
+            period if period is not None else tpl.period,
+            amplitude if amplitude is not None else tpl.amplitude,
+        )
+        self._write_parameters()
+
+    def _write_parameters(self) -> None:
+        ts = self.knot_times()[:-1]
+        sample = self.template.sample(ts)
+        self.opti.set_value(self.params["h"], self.period / self.knots)
+        self.opti.set_value(self.params["p_ref"], sample.position.T)
+        self.opti.set_value(self.params["z_ref"], sample.z_axis.T)
+        self.opti.set_value(self.params["clearance"], SurfaceClearance.bounds(sample))
+
+    def set_solver(self, solver: str) -> None:
+        """Choose ``"ipopt"`` or ``"fatrop"`` (options from the problem's solver settings)."""
+        from .solve import configure_solver
+
+        configure_solver(self, solver)
+
+
+def world_kinematics(robot: Any, scene: Scene, frame: str) -> ca.Function:
+    """CasADi function q -> (p [m], R) of ``frame`` in the world (robot base pose applied),
+    from the CasADi twin of the Pinocchio model."""
+    from ..kinematics import CasadiKinematics
+
+    twin = CasadiKinematics(robot)
+    q = ca.SX.sym("q", robot.nq)
+    p, R = twin.frame_pose(q, frame)
+    base = scene.robot_base
+    Rb, tb = ca.DM(base.rotation), ca.DM(base.translation)
+    return ca.Function(f"world_{frame}", [q], [Rb @ p + tb, Rb @ R], ["q"], ["p", "R"])
+
+
+def tool_rotation(z_axis: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
+    """Rotation whose z column is ``z_axis`` and x column is ``x_hint`` made orthogonal."""
+    z = z_axis / np.linalg.norm(z_axis)
+    x = x_hint - z * (z @ x_hint)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0])
+    x = x / np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _x_hint(robot: Any, scene: Scene, frame: str) -> np.ndarray:
+    """World direction of the tool x axis at ``robot.q_home`` (the preferred tool yaw)."""
+    from ..kinematics import frame_pose
+
+    return (scene.robot_base * frame_pose(robot, robot.q_home, frame)).rotation[:, 0]
+
+
+def initial_guess(
+    robot: Any, scene: Scene, frame: str, template: Template, times: np.ndarray
+) -> np.ndarray:
+    """Joint path (K, n) [rad] following the template by chained IK (seeds the OCP).
+
+    The tool x axis keeps the direction it has at ``robot.q_home`` (projected), so the
+    wrist does not turn during the cycle. Knots the IK cannot reach keep the previous
+    configuration; the OCP then decides.
+    """
+    from ..errors import UnreachablePose
+    from ..kinematics import solve_ik
+
+    base_inv = scene.robot_base.inverse()
+    x_hint = _x_hint(robot, scene, frame)
+    sample = template.sample(times)
+    q_prev = robot.q_home.copy()
+    out = np.empty((len(times), robot.nq))
+    for k in range(len(times)):
+        pose = pin.SE3(tool_rotation(sample.z_axis[k], x_hint), sample.position[k])
+        try:
+            res = solve_ik(
+                robot, base_inv * pose, frame, q0=q_prev, restarts=0 if k else 6,
+                position_tolerance=1e-5, rotation_tolerance=1e-4,
+            )  # fmt: skip
+            q_prev = res.q
+        except UnreachablePose:
+            logger.debug("initial guess: knot %d out of reach, keeping the previous q", k)
+        out[k] = q_prev
+    return out
+
+
+def build_ocp(
+    problem: Problem,
+    robot: Any,
+    scene: Scene,
+    profile: Any = None,
+    *,
+    knots: int | None = None,
+    solver: str | None = None,
+    period: float | None = None,
+    amplitude: float | None = None,
+) -> OCP:
+    """Build the OCP of one cycle of ``problem`` for ``robot`` in ``scene``.
+
+    Args:
+        problem: The technique problem (:func:`massage_opt.problem.load_problem`).
+        robot: :class:`massage_opt.robot.Robot`.
+        scene: :class:`massage_opt.body.Scene`.
+        profile: Desired force profile (default ``techniques.fitted_profile(technique)``).
+        knots: N (default ``problem.solver.knots``).
+        solver: ``"ipopt"`` or ``"fatrop"`` (default ``problem.solver.solver``).
+        period: Cycle period [s] (default from the problem).
+        amplitude: Stroke [m] (default from the problem).
+    """
+    from ..kinematics import frame_id
+
+    t0 = time.perf_counter()
+    frame_id(robot, problem.tool)  # UnknownFrame early, with the known frames
+    if profile is None:
+        from ..techniques import fitted_profile
+
+        profile = fitted_profile(problem.technique)
+    template = Template(problem, scene, profile, period, amplitude)
+    N = int(knots if knots is not None else problem.solver.knots)
+    n = robot.nq
+    lim = robot.limits
+    c = problem.constraints
+    fk_tool = world_kinematics(robot, scene, problem.tool)
+    fk_flange = world_kinematics(robot, scene, robot.flange_frame)
+
+    # centre posture: IK at the template's first knot (a reachable, comfortable posture)
+    guess = initial_guess(robot, scene, problem.tool, template, np.array([0.0]))
+    q_centre = guess[0]
+
+    constraints: list[Constraint] = [
+        JointJerkLimits(lim.jerk * c.jerk_scale),  # first: a constraint on u_k opens a stage
+        JointPositionLimits(lim.lower, lim.upper),
+        JointVelocityLimits(lim.velocity * c.velocity_scale),
+        JointAccelerationLimits(lim.acceleration * c.acceleration_scale),
+        ToolCone(scene, math.radians(c.cone)),
+        SurfaceClearance(scene),
+        FlangeClearance(scene, c.flange_clearance),
+        TemplatePosition(c.position_tolerance),
+        TemplateOrientation(math.radians(c.orientation_tolerance)),
+    ]
+    w = problem.weights
+    costs: list[Cost] = [
+        TemplateSlack(w.template),
+        TemplateTracking(w.tracking, N),
+        JerkSmoothness(w.smoothness, N),
+        PostureCentering(w.singularity, N, q_centre),
+        ToolYaw(w.yaw, N, _x_hint(robot, scene, problem.tool)),
+    ]
+
+    opti = ca.Opti()
+    nx = 6 * n + 1
+    X, U = [], []
+    for k in range(N + 1):
+        X.append(opti.variable(nx))
+        if k < N:
+            U.append(opti.variable(n))
+    params = {
+        "h": opti.parameter(),
+        "p_ref": opti.parameter(3, N),
+        "z_ref": opti.parameter(3, N),
+        "clearance": opti.parameter(N),
+    }
+    h = params["h"]
+    cost = 0.0
+    for k in range(N + 1):
+        x = X[k]
+        q, dq, ddq = x[0:n], x[n : 2 * n], x[2 * n : 3 * n]
+        start, sigma = x[3 * n : 6 * n], x[6 * n]
+        if k < N:
+            u = U[k]
+            p, R = fk_tool(q)
+            pf, _ = fk_flange(q)
+            stage = Stage(
+                k, q, dq, ddq, u, sigma, p, R, pf,
+                params["p_ref"][:, k], params["z_ref"][:, k], params["clearance"][k], h,
+            )  # fmt: skip
+            # exact integration of a constant jerk over one interval; fatrop's structure
+            # detection wants each stage to open with its gap-closing (dynamics) constraint
+            nxt = ca.vertcat(
+                q + h * dq + h**2 / 2 * ddq + h**3 / 6 * u,
+                dq + h * ddq + h**2 / 2 * u,
+                ddq + h * u,
+                start,
+                sigma,
+            )
+            opti.subject_to(X[k + 1] == nxt)
+            for con in constraints:
+                con.add(opti, stage)
+            if k == 0:
+                opti.subject_to(x[0 : 3 * n] - start == 0)
+                opti.subject_to(opti.bounded(0.0, sigma, 1e3))
+            for term in costs:
+                cost = cost + term.stage(stage)
+        else:
+            opti.subject_to(x[0 : 3 * n] - start == 0)  # periodic: the cycle chains
+    opti.minimize(cost)
+    ocp = OCP(
+        problem, robot, scene, template, N, opti, X, U, params, constraints, costs,
+        q_centre, 0.0, solver or problem.solver.solver, cost,
+    )  # fmt: skip
+    ocp._write_parameters()
+    ocp.set_solver(ocp.solver)
+    ocp.build_time = time.perf_counter() - t0
+    logger.info("built %s OCP, N=%d, in %.3f s", problem.technique, N, ocp.build_time)
+    return ocp
+
+
+__all__ = ["OCP", "build_ocp", "initial_guess", "tool_rotation", "world_kinematics"]

@@ -1,0 +1,296 @@
+"""Solve a built technique OCP (IPOPT or fatrop), warm start, and check the solution
+independently with Pinocchio at a finer time resolution than the knots."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import SolverFailure, UnknownName
+from .build import OCP, initial_guess
+from .constraints import Samples
+
+logger = logging.getLogger(__name__)
+
+SOLVERS = ("fatrop", "ipopt")
+FATROP_MIN_TOL = 1e-4
+
+
+def configure_solver(ocp: OCP, solver: str) -> None:
+    """Attach ``solver`` (``"ipopt"`` or ``"fatrop"``) to ``ocp.opti`` with the problem's
+    iteration limit and tolerance; the MX graph is expanded to SX (faster, MEASURED.md)."""
+    if solver not in SOLVERS:
+        raise UnknownName("solver", solver, SOLVERS)
+    s = ocp.problem.solver
+    if solver == "ipopt":
+        ocp.opti.solver(
+            "ipopt",
+            {"expand": True, "print_time": False},
+            {
+                "max_iter": s.max_iter,
+                "tol": s.tolerance,
+                "acceptable_tol": max(10 * s.tolerance, 1e-5),
+                "print_level": 0,
+                "sb": "yes",
+                "mu_strategy": "adaptive",
+                # start the barrier small and use the given multipliers: a cold start
+                # from the IK guess is already close, and a warm start then takes 2-5
+                # iterations instead of climbing back from mu = 0.1 (measured: 37 -> 3)
+                "mu_init": 1e-3,
+                "warm_start_init_point": "yes",
+            },
+        )
+    else:
+        ocp.opti.solver(
+            "fatrop",
+            {
+                "expand": True,
+                "print_time": False,
+                "structure_detection": "auto",
+                "debug": False,
+                # fatrop (no inertia correction of the free tool yaw) stalls at dual
+                # infeasibility ~2e-5 on these problems; 1e-4 converges in a few iterations
+                # with every constraint met (the independent check says so)
+                "fatrop": {
+                    "max_iter": s.max_iter,
+                    "tol": max(s.tolerance, FATROP_MIN_TOL),
+                    "print_level": 0,
+                },
+            },
+        )
+    ocp.solver = solver
+    ocp._solver_set = solver
+
+
+@dataclass
+class OCPSolution:
+    """A solved technique cycle with its diagnostics.
+
+    Attributes:
+        status: Solver return status (e.g. ``"Solve_Succeeded"``).
+        success: Whether the solver converged.
+        solver: ``"ipopt"`` or ``"fatrop"``.
+        iterations: Solver iterations.
+        solve_time: Wall-clock solve time [s].
+        cost: Optimal cost [-].
+        sigma: Template slack [-]: worst template deviation at the knots in units of the
+            OCP's (margined) tolerance; <= 1 means the template is met at the knots.
+        t: Knot times (N+1,) [s], t_N = period.
+        q, dq, ddq: Joint position, velocity, acceleration at the knots (N+1, n).
+        jerk: Joint jerk per interval (N, n) [rad/s^3].
+        period: Cycle period [s].
+        amplitude: Template amplitude [m].
+        violations: Independent (Pinocchio, finely sampled) violation per constraint,
+            in its unit (rad, rad/s, rad/s^2, rad/s^3, m); plus ``periodicity``.
+        max_violation: Largest entry of ``violations``.
+        template_error: Largest deviation from the template, finely sampled:
+            ``{"position": m, "orientation": rad}``.
+        min_manipulability: Smallest Yoshikawa manipulability of the tool Jacobian over
+            the cycle (distance from singularity) [-].
+        lam_g: Constraint multipliers (for warm starts).
+    """
+
+    status: str
+    success: bool
+    solver: str
+    iterations: int
+    solve_time: float
+    cost: float
+    sigma: float
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    jerk: np.ndarray
+    period: float
+    amplitude: float
+    violations: dict[str, float] = field(default_factory=dict)
+    max_violation: float = float("nan")
+    template_error: dict[str, float] = field(default_factory=dict)
+    min_manipulability: float = float("nan")
+    lam_g: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def template_met(self) -> bool:
+        """Whether the OCP met the template at the knots (sigma <= 1)."""
+        return self.success and self.sigma <= 1.0 + 1e-6
+
+
+def _state_guess(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Periodic finite-difference velocity and acceleration of a periodic path (N, n)."""
+    dq = (np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0)) / (2 * h)
+    ddq = (np.roll(q, -1, axis=0) - 2 * q + np.roll(q, 1, axis=0)) / h**2
+    return dq, ddq, (np.roll(ddq, -1, axis=0) - ddq) / h
+
+
+def _set_initial(ocp: OCP, warm_start: OCPSolution | None) -> None:
+    opti, N, n = ocp.opti, ocp.knots, ocp.n
+    if warm_start is not None:
+        q, dq, ddq, jerk = warm_start.q, warm_start.dq, warm_start.ddq, warm_start.jerk
+        # a warm start from another period: same joint path, derivatives rescaled in time
+        r = warm_start.period / ocp.period
+        if len(q) != N + 1:
+            s_old = np.linspace(0.0, 1.0, len(q))
+            s_new = np.linspace(0.0, 1.0, N + 1)
+            q = np.stack([np.interp(s_new, s_old, q[:, j]) for j in range(n)], axis=1)
+            dq, ddq, jerk = _state_guess(q[:-1], ocp.period / N)
+            dq, ddq = np.vstack([dq, dq[:1]]), np.vstack([ddq, ddq[:1]])
+            r = 1.0
+        dq, ddq, jerk = dq * r, ddq * r**2, jerk * r**3
+        sigma = max(warm_start.sigma, 0.0)
+    else:
+        qk = initial_guess(ocp.robot, ocp.scene, ocp.problem.tool, ocp.template,
+                           ocp.knot_times()[:-1])  # fmt: skip
+        qk = np.unwrap(qk, axis=0)
+        dqk, ddqk, jerk = _state_guess(qk, ocp.period / N)
+        q, dq, ddq = (np.vstack([a, a[:1]]) for a in (qk, dqk, ddqk))
+        sigma = 0.05  # the IK guess follows the template closely
+    for k in range(N + 1):
+        x0 = np.concatenate([q[k], dq[k], ddq[k], q[0], dq[0], ddq[0], [sigma]])
+        opti.set_initial(ocp.X[k], x0)
+        if k < N:
+            opti.set_initial(ocp.U[k], jerk[k])
+    if warm_start is not None and warm_start.lam_g is not None:
+        if warm_start.lam_g.shape[0] == opti.ng and warm_start.solver == ocp.solver:
+            opti.set_initial(opti.lam_g, warm_start.lam_g)
+
+
+def solve_ocp(
+    ocp: OCP, warm_start: OCPSolution | None = None, *, solver: str | None = None,
+    check: bool = True, refine: int = 8, raise_on_failure: bool = False,
+) -> OCPSolution:  # fmt: skip
+    """Solve ``ocp`` and (``check=True``) verify the solution with Pinocchio.
+
+    Args:
+        ocp: From :func:`massage_opt.ocp.build_ocp`.
+        warm_start: A previous solution (same or another period/amplitude) to start from;
+            its multipliers are reused when the constraint count matches.
+        solver: Switch solver (``"ipopt"`` / ``"fatrop"``) before solving.
+        check: Run the independent check (:func:`check_solution`).
+        refine: Samples per knot interval for the check [-].
+        raise_on_failure: Raise :class:`SolverFailure` if the solver did not converge.
+    """
+    if solver is not None and solver != ocp._solver_set:
+        configure_solver(ocp, solver)
+    _set_initial(ocp, warm_start)
+    opti = ocp.opti
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve_limited()
+        values = sol.value
+        stats = opti.stats()
+    except RuntimeError as exc:  # e.g. a failed step computation: the debug values remain
+        logger.info("%s stopped with an error: %s", ocp.solver, str(exc).splitlines()[-1])
+        values = opti.debug.value
+        stats = opti.stats()
+    solve_time = time.perf_counter() - t0
+    status = str(stats.get("return_status", "unknown"))
+    success = bool(stats.get("success", False))
+    if ocp.solver == "fatrop" and status == "0":
+        status = "Solve_Succeeded"  # fatrop reports its exit code
+    iterations = int(stats.get("iter_count", -1))
+    n, N = ocp.n, ocp.knots
+    Xv = np.array([np.asarray(values(x)).ravel() for x in ocp.X])
+    Uv = np.array([np.asarray(values(u)).ravel() for u in ocp.U])
+    try:
+        cost = float(values(ocp.cost_expr))
+        lam = np.asarray(values(opti.lam_g)).ravel()
+    except RuntimeError:
+        cost, lam = float("nan"), None
+    result = OCPSolution(
+        status=status,
+        success=success,
+        solver=ocp.solver,
+        iterations=iterations,
+        solve_time=solve_time,
+        cost=cost,
+        sigma=float(Xv[0, 6 * n]),
+        t=ocp.knot_times(),
+        q=Xv[:, :n],
+        dq=Xv[:, n : 2 * n],
+        ddq=Xv[:, 2 * n : 3 * n],
+        jerk=Uv.reshape(N, n),
+        period=ocp.period,
+        amplitude=ocp.template.amplitude,
+        lam_g=lam,
+    )
+    logger.info(
+        "%s %s: %s in %d it, %.1f ms, sigma %.3f", ocp.problem.technique, ocp.solver,
+        status, iterations, solve_time * 1e3, result.sigma,
+    )  # fmt: skip
+    if raise_on_failure and not success:
+        raise SolverFailure(ocp.solver, status, "try more knots, a longer period or max_iter")
+    if check:
+        check_solution(ocp, result, refine=refine)
+    return result
+
+
+def sample_solution(sol: OCPSolution, refine: int = 8) -> tuple[np.ndarray, ...]:
+    """Exact samples of the piecewise-cubic joint path between the knots.
+
+    Returns ``(t, q, dq, ddq, jerk)`` with ``refine`` samples per interval plus the end.
+    """
+    N = len(sol.jerk)
+    h = sol.period / N
+    tau = np.arange(refine) / refine * h
+    ts, qs, dqs, ddqs, js = [], [], [], [], []
+    for k in range(N):
+        q, dq, ddq, u = sol.q[k], sol.dq[k], sol.ddq[k], sol.jerk[k]
+        tt = tau[:, None]
+        ts.append(sol.t[k] + tau)
+        qs.append(q + dq * tt + ddq * tt**2 / 2 + u * tt**3 / 6)
+        dqs.append(dq + ddq * tt + u * tt**2 / 2)
+        ddqs.append(ddq + u * tt)
+        js.append(np.tile(u, (refine, 1)))
+    ts.append([sol.t[-1]])
+    qs.append(sol.q[-1:])
+    dqs.append(sol.dq[-1:])
+    ddqs.append(sol.ddq[-1:])
+    js.append(sol.jerk[-1:])
+    return tuple(np.concatenate(a) for a in (ts, qs, dqs, ddqs, js))
+
+
+def check_solution(ocp: OCP, sol: OCPSolution, refine: int = 8) -> dict[str, float]:
+    """Independent check: sample the solution ``refine`` times per interval, evaluate the
+    tool and flange with Pinocchio (``kinematics.frame_pose``) and every constraint's
+    violation; store them in ``sol.violations`` / ``sol.max_violation`` and return them."""
+    from ..kinematics import frame_jacobian, frame_pose
+
+    t, q, dq, ddq, jerk = sample_solution(sol, refine)
+    base = ocp.scene.robot_base
+    robot, tool = ocp.robot, ocp.problem.tool
+    poses = [base * frame_pose(robot, qi, tool) for qi in q]
+    flange = np.array([(base * frame_pose(robot, qi, robot.flange_frame)).translation for qi in q])
+    p = np.array([m.translation for m in poses])
+    R = np.array([m.rotation for m in poses])
+    samples = Samples(t, q, dq, ddq, jerk, p, R, flange, ocp.template.sample(t))
+    violations = {con.name: con.violation(samples) for con in ocp.constraints}
+    x0 = np.concatenate([sol.q[0], sol.dq[0], sol.ddq[0]])
+    xN = np.concatenate([sol.q[-1], sol.dq[-1], sol.ddq[-1]])
+    violations["periodicity"] = float(np.max(np.abs(xN - x0)))
+    sol.violations = violations
+    sol.max_violation = float(max(violations.values()))
+    by_name = {con.name: con for con in ocp.constraints}
+    sol.template_error = {
+        "position": float(np.max(by_name["template_position"].deviation(samples))),
+        "orientation": float(np.max(by_name["template_orientation"].deviation(samples))),
+    }
+    manip = []
+    for qi in q[::refine]:
+        J = frame_jacobian(robot, qi, tool)
+        manip.append(float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
+    sol.min_manipulability = float(min(manip))
+    return violations
+
+
+def _values(x: Any) -> Any:  # pragma: no cover - kept for symmetry with casadi API
+    return ca.DM(x)
+
+
+__all__ = ["SOLVERS", "OCPSolution", "check_solution", "configure_solver", "sample_solution",
+           "solve_ocp"]  # fmt: skip

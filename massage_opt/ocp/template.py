@@ -1,0 +1,282 @@
+"""Cartesian templates of the techniques: where the tool should be over one cycle.
+
+A template maps a time t in one arm cycle [0, period) to the tool position (world, m),
+the tool z axis it should have (unit, world), the desired contact force f_d [N] and
+whether the phase is a contact phase. It is evaluated at the OCP knots (as parameters
+of the OCP) and at a finer resolution by the independent check.
+
+- beat (paper section IV, movement 1 and its return, movement 2): from the strike at
+  the target, lift ``amplitude`` along world z and ``shift`` along the body while
+  rotating ``rotation`` about the body (X) axis, then return (a smaller ``amplitude``
+  than the problem's scales the shift and rotation with it): a raised-cosine lift
+  ``l(s) = (1 - cos 2 pi s) / 2`` so the cycle is smooth and periodic.
+- press (eq. 5): on the normal line through the target, at the indentation the nominal
+  tissue needs for f_d(t) (``Tissue.depth_for_force``; a feed-forward the admittance loop
+  corrects).
+- push (eq. 6): ``x = x0 + A sin(wt)`` along the body through the target, on the skin,
+  at the nominal indentation for f_d(t), the tool z axis along the local inward normal.
+- vibrate: approach along the normal from ``hover`` above the skin, hold the
+  indentation of the mean force for ``hold_fraction`` of the cycle, retract (the hand's
+  vibration module makes the 7.49 Hz oscillation, not the arm).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..body import Scene
+from ..problem import Problem
+
+_GRID = 1024  # samples per cycle of the indentation before band-limiting
+
+
+class CycleForce:
+    """Desired contact force over one planned arm cycle [N], built from a technique's
+    fitted force profile: time-scaled to the cycle, scaled to the problem's peak force
+    and zero outside the contact window.
+
+    Attributes:
+        profile: The technique's fitted profile (``massage_opt.techniques``).
+        period: Arm cycle [s].
+        scale: Force factor applied to the profile [-].
+        window: (start, end) of the contact window [s] in the cycle (whole cycle if None).
+        time_scale: Profile time per cycle time [-].
+    """
+
+    def __init__(
+        self,
+        profile: Any,
+        period: float,
+        scale: float = 1.0,
+        window: tuple[float, float] | None = None,
+        time_scale: float = 1.0,
+    ) -> None:
+        self.profile = profile
+        self.period = float(period)
+        self.scale = float(scale)
+        self.window = window
+        self.time_scale = float(time_scale)
+        self.technique = getattr(profile, "technique", "")
+
+    def __call__(self, t: Any) -> np.ndarray:
+        """f_d [N] at cycle times ``t`` [s] (wrapped into the cycle)."""
+        tt = np.mod(np.asarray(t, dtype=float), self.period)
+        if self.window is None:
+            f = self.scale * np.asarray(self.profile(tt * self.time_scale), dtype=float)
+        else:
+            a, b = self.window
+            inside = (tt >= a) & (tt <= b)
+            f = np.where(
+                inside, self.scale * np.asarray(self.profile((tt - a) * self.time_scale)), 0.0
+            )
+        return np.maximum(f, 0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        params = getattr(self.profile, "params", {})
+        return {
+            "technique": self.technique,
+            "period": self.period,
+            "scale": self.scale,
+            "window": list(self.window) if self.window else None,
+            "time_scale": self.time_scale,
+            "profile_period": float(getattr(self.profile, "period", 0.0)),
+            "profile_params": _jsonable(params),
+        }
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, (int, float, str, bool)) or value is None:
+        return value
+    return str(value)
+
+
+@dataclass(frozen=True)
+class TemplateSample:
+    """Template values at times t (K,).
+
+    Attributes:
+        t: Cycle times [s] (K,).
+        position: Tool position, world (K, 3) [m].
+        z_axis: Desired tool z axis, world unit (K, 3).
+        f_d: Desired contact force (K,) [N].
+        contact: Contact phase flag (K,) (indentation allowed there).
+        depth_limit: Largest allowed indentation (K,) [m] (ISO/TS 15066 force limit of the
+            region through the nominal tissue, capped by the tissue thickness).
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    z_axis: np.ndarray
+    f_d: np.ndarray
+    contact: np.ndarray
+    depth_limit: np.ndarray
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation of vector ``v`` (3,) about unit ``axis`` by angles (K,) [rad]."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1.0 - c)
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    """C2 ramp 0 -> 1 on [0, 1] (quintic)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+
+
+class Template:
+    """The Cartesian template of one problem in one scene, with a given cycle period [s]
+    and amplitude [m] (the two values the feasibility search changes).
+
+    Attributes:
+        problem, scene: What it was built from.
+        period: Arm cycle [s].
+        amplitude: Stroke [m] (beat: vertical stroke; push: half stroke; else 0).
+        force: The desired force over the cycle (:class:`CycleForce`).
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        scene: Scene,
+        profile: Any,
+        period: float | None = None,
+        amplitude: float | None = None,
+    ) -> None:
+        self.problem = problem
+        self.scene = scene
+        self.profile = profile
+        self.period = float(period if period is not None else problem.timing.cycle_period)
+        self.amplitude = float(amplitude if amplitude is not None else problem.motion.amplitude)
+        target = scene.target(problem.target)
+        self.target = target
+        self.region = scene.region(problem.region or target.region)
+        self.force = self._force()
+        self._depth_series: np.ndarray | None = None
+
+    # ---- force -------------------------------------------------------------------------
+    def _force(self) -> CycleForce:
+        profile = self.profile
+        p_period = float(getattr(profile, "period", self.period))
+        tech = self.problem.technique
+        if tech == "vibrate":
+            frac = self.problem.motion.hold_fraction
+            a = 0.5 * (1.0 - frac) * self.period
+            window: tuple[float, float] | None = (a, a + frac * self.period)
+            time_scale = 1.0  # the hand vibrates at its own rate; keep the profile's time
+        else:
+            window = None
+            time_scale = p_period / self.period
+        probe = CycleForce(profile, self.period, 1.0, window, time_scale)
+        fmax = float(np.max(probe(np.linspace(0.0, self.period, 2001))))
+        scale = self.problem.force.peak / fmax if fmax > 0 else 1.0
+        return CycleForce(profile, self.period, scale, window, time_scale)
+
+    # ---- geometry ----------------------------------------------------------------------
+    def sample(self, t: Any) -> TemplateSample:
+        """Template at cycle times ``t`` [s] (wrapped into [0, period))."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        tt = np.mod(t, self.period)
+        s = tt / self.period
+        tech = self.problem.technique
+        tissue = self.region.tissue
+        p0, n0 = np.asarray(self.target.position), np.asarray(self.target.normal)
+        f_d = self.force(tt)
+        axis = np.asarray(self.scene.body_axis, dtype=float)
+        k = len(t)
+        if tech == "beat":
+            m = self.problem.motion
+            depth = tissue.depth_for_force(self.problem.force.peak)
+            lift = 0.5 * (1.0 - np.cos(2.0 * math.pi * s))
+            up = np.array([0.0, 0.0, 1.0])
+            # a smaller stroke scales the whole of movement 1 (shift and rotation too)
+            scale = self.amplitude / m.amplitude if m.amplitude > 0 else 0.0
+            pos = p0 - n0 * depth + lift[:, None] * (self.amplitude * up + scale * m.shift * axis)
+            z = _rotate(-n0, axis, np.radians(scale * m.rotation) * lift)
+        elif tech == "press":
+            depth = self._band_limited(tt, lambda x, y, f: self._depth_at(x, y, f, tissue))
+            pos = p0 - n0 * depth[:, None]
+            z = np.tile(-n0, (k, 1))
+        elif tech == "push":
+            x = p0[0] + self.amplitude * np.sin(2.0 * math.pi * s) * axis[0]
+            y = p0[1] + self.amplitude * np.sin(2.0 * math.pi * s) * axis[1]
+            skin = np.stack([x, y, self.scene.surface_height(x, y)], axis=1)
+            normal = self.scene.surface_normal(x, y)
+            depth = self._band_limited(tt, self._depth_at)
+            pos = skin - normal * depth[:, None]
+            z = -normal
+        elif tech == "vibrate":
+            m = self.problem.motion
+            depth = tissue.depth_for_force(self.problem.force.mean)
+            ramp = 0.5 * (1.0 - m.hold_fraction)
+            down = _smoothstep(s / ramp) * _smoothstep((1.0 - s) / ramp)
+            height = m.hover - (m.hover + depth) * down
+            pos = p0 + n0 * height[:, None]
+            z = np.tile(-n0, (k, 1))
+        else:  # pragma: no cover - validated by the problem loader
+            raise ValueError(tech)
+        clearance = pos[:, 2] - self.scene.surface_height(pos[:, 0], pos[:, 1])
+        contact = clearance < self.problem.constraints.position_tolerance
+        limits = np.array([self._depth_limit(px, py) for px, py in pos[:, :2]])
+        f_d = np.where(contact, f_d, 0.0)
+        return TemplateSample(tt, pos, z, f_d, contact, limits)
+
+    def _depth_at(self, x: float, y: float, force: float, tissue: Any = None) -> float:
+        tissue = tissue or self._region_at(x, y).tissue
+        return float(tissue.depth_for_force(min(force, tissue.force(tissue.thickness))))
+
+    def _stroke_xy(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p0 = np.asarray(self.target.position)
+        axis = np.asarray(self.scene.body_axis, dtype=float)
+        if self.problem.technique != "push":
+            return np.full_like(tt, p0[0]), np.full_like(tt, p0[1])
+        sweep = self.amplitude * np.sin(2.0 * math.pi * tt / self.period)
+        return p0[0] + sweep * axis[0], p0[1] + sweep * axis[1]
+
+    def _band_limited(self, tt: np.ndarray, depth_of: Any) -> np.ndarray:
+        """Nominal indentation [m] for f_d at times ``tt``, keeping only the first
+        ``motion.harmonics`` harmonics of the cycle: the static inverse of the tissue law
+        has an infinite slope at zero force, and a force step would ask the arm for an
+        infinite jerk; the admittance loop corrects the rest of the force error."""
+        if self._depth_series is None:
+            grid = np.arange(_GRID) / _GRID * self.period
+            x, y = self._stroke_xy(grid)
+            f = self.force(grid)
+            d = np.array([depth_of(xi, yi, fi) for xi, yi, fi in zip(x, y, f, strict=True)])
+            self._depth_series = np.fft.rfft(d)[: self.problem.motion.harmonics + 1] / _GRID
+        c = self._depth_series
+        w = 2.0 * math.pi / self.period
+        out = np.full_like(tt, c[0].real)
+        for j in range(1, len(c)):
+            out += 2.0 * (c[j].real * np.cos(j * w * tt) - c[j].imag * np.sin(j * w * tt))
+        return np.maximum(out, 0.0)
+
+    def _region_at(self, x: float, y: float):
+        try:
+            return self.scene.region_at(x, y)
+        except Exception:
+            return self.region
+
+    def _depth_limit(self, x: float, y: float) -> float:
+        region = self._region_at(x, y)
+        tissue = region.tissue
+        return float(tissue.depth_for_force(min(region.max_force, tissue.force(tissue.thickness))))
+
+    def describe(self) -> dict[str, float]:
+        """The request this template encodes (for errors and plan metadata)."""
+        return {"frequency": 1.0 / self.period, "period": self.period, "amplitude": self.amplitude}
+
+
+__all__ = ["CycleForce", "Template", "TemplateSample"]

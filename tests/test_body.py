@@ -1,0 +1,132 @@
+"""Body model: analytic surface and normals, tissue law and its inverse, regions and limits,
+targets, and reachability of every target by the Zu7 with the hand (checked with IK)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from massage_opt.body import Tissue, default_scene
+from massage_opt.errors import InvalidInput, UnknownName
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return default_scene()
+
+
+def test_normal_matches_finite_differences(scene):
+    rng = np.random.default_rng(0)
+    for x, y in rng.uniform([0.02, -0.18], [0.78, 0.18], size=(20, 2)):
+        e = 1e-6
+        gx = (scene.surface_height(x + e, y) - scene.surface_height(x - e, y)) / (2 * e)
+        gy = (scene.surface_height(x, y + e) - scene.surface_height(x, y - e)) / (2 * e)
+        n = np.array([-gx, -gy, 1.0]) / np.linalg.norm([-gx, -gy, 1.0])
+        np.testing.assert_allclose(scene.surface_normal(x, y), n, atol=1e-7)
+        assert scene.surface_normal(x, y)[2] > 0.9  # a gently curved back
+
+
+def test_surface_is_above_the_table_and_casadi_agrees(scene):
+    xs, ys = np.meshgrid(np.linspace(0, 0.8, 9), np.linspace(-0.2, 0.2, 5))
+    z = scene.surface_height(xs, ys)
+    assert np.all(z > scene.table_height + 0.1)
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    f = ca.Function("h", [x, y], [scene.surface_height(x, y)])
+    for xi, yi in [(0.1, 0.0), (0.45, 0.1), (0.7, -0.15)]:
+        assert float(f(xi, yi)) == pytest.approx(scene.surface_height(xi, yi), abs=1e-14)
+
+
+def test_tissue_matches_facts_and_inverts(scene):
+    # FACTS.md section 4: n = 1.5, about 2 N/mm at 5 mm, lam in 0.2-0.5 s/m
+    for region in scene.regions.values():
+        t = region.tissue
+        assert t.exponent == 1.5 and 0.2 <= t.damping <= 0.5
+        secant = t.force(0.005) / 0.005
+        assert 1.8e3 <= secant <= 2.8e3
+        # tangent stiffness at 20 mm: 6 N/mm (upper back, hip) to 8 N/mm (lumbar)
+        assert 5.9e3 <= t.static_stiffness(0.020) <= 8.1e3
+        f = np.array([0.0, 1.0, 20.0, 80.0])
+        np.testing.assert_allclose(t.force(t.depth_for_force(f)), f, rtol=1e-12, atol=1e-12)
+    lumbar = scene.regions["lumbar"].tissue
+    assert lumbar.static_stiffness(0.020) == pytest.approx(8000.0)
+    assert lumbar.force(0.01, rate=0.1) == pytest.approx(lumbar.force(0.01) * (1 + 0.3 * 0.1))
+    assert lumbar.force(-0.01) == 0.0
+    with pytest.raises(InvalidInput, match="force"):
+        lumbar.depth_for_force(-1.0)
+    with pytest.raises(InvalidInput, match="at most"):
+        lumbar.depth_for_force(1e4)
+    with pytest.raises(InvalidInput):
+        Tissue(stiffness=-1.0)
+
+
+def test_regions_limits_and_lookup(scene):
+    assert {"upper_back", "lumbar", "hip"} <= set(scene.regions)
+    # ISO/TS 15066 Annex A (FACTS.md section 5)
+    assert scene.regions["upper_back"].max_force == 210.0
+    assert scene.regions["upper_back"].max_pressure == 160.0
+    assert scene.regions["lumbar"].max_pressure == 210.0
+    assert scene.regions["hip"].max_force == 180.0
+    assert scene.regions["hip"].max_pressure == 210.0
+    assert scene.region_at(0.1, 0.0).name == "upper_back"
+    assert scene.region_at(0.45, 0.05).name == "lumbar"
+    assert scene.region_at(0.7, -0.1).name == "hip"
+    with pytest.raises(InvalidInput, match="region"):
+        scene.region_at(1.5, 0.0)
+    with pytest.raises(UnknownName, match="known: hip, lumbar, upper_back"):
+        scene.region("neck")
+
+
+def test_targets_lie_on_the_skin_in_their_region(scene):
+    assert {"shenshu", "dachangshu", "huantiao", "jianjing"} <= set(scene.targets)
+    for t in scene.targets.values():
+        x, y, z = t.position
+        assert z == pytest.approx(scene.surface_height(x, y))
+        np.testing.assert_allclose(t.normal, scene.surface_normal(x, y))
+        assert scene.region_at(x, y).name == t.region
+    with pytest.raises(UnknownName):
+        scene.target("baihui")
+
+
+def test_every_target_is_reachable_with_margin(scene):
+    """IK of the Zu7 + hand for each target and each tool with the tool z along the inward
+    normal: at rest, indented 20 mm and lifted 18 cm (the beat's stroke), inside the joint
+    limits with >= 0.3 rad to spare and away from singularities."""
+    from massage_opt.kinematics import frame_jacobian, solve_ik
+    from massage_opt.robot import load_robot
+
+    robot = load_robot()
+    base_inv = scene.robot_base.inverse()
+    lim = robot.limits
+    for t in scene.targets.values():
+        z = -t.normal
+        x = np.array([0.0, 1.0, 0.0])
+        x = x - z * (z @ x)
+        x /= np.linalg.norm(x)
+        R = np.column_stack([x, np.cross(z, x), z])
+        for frame in ("palm", "fist", "vibration_head"):
+            for offset in (0.0, -0.02, 0.18):
+                p = t.position + np.array([0.0, 0.0, offset])
+                res = solve_ik(robot, base_inv * pin.SE3(R, p), frame, restarts=4)
+                assert res.position_error < 1e-5
+                margin = min(np.min(res.q - lim.lower), np.min(lim.upper - res.q))
+                assert margin > 0.3, (t.name, frame, offset, margin)
+                sv = np.linalg.svd(frame_jacobian(robot, res.q, frame), compute_uv=False)
+                assert sv.min() > 0.05, (t.name, frame, offset, sv.min())
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    k=st.floats(5e3, 1e5),
+    n=st.floats(1.0, 2.5),
+    fraction=st.floats(0.0, 1.0),
+)
+def test_depth_for_force_inverts_force(k, n, fraction):
+    tissue = Tissue(stiffness=k, exponent=n, damping=0.3, thickness=0.04)
+    f = fraction * tissue.force(tissue.thickness)
+    depth = tissue.depth_for_force(f)
+    assert 0.0 <= depth <= tissue.thickness + 1e-12
+    assert tissue.force(depth) == pytest.approx(f, rel=1e-9, abs=1e-9)

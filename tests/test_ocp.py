@@ -1,0 +1,221 @@
+"""Technique OCPs: every constraint re-checked here with Pinocchio between the knots
+(limits, tool orientation, clearance), periodicity, the template fitted within its
+tolerance, fatrop and warm starts, and the infeasible expert beat raising with the
+achievable values found by optimization.
+
+Small N (30-40 knots) keeps the file fast; the shipped problems use 60-100 (benchmarks).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from massage_opt.body import default_scene
+from massage_opt.errors import InfeasibleTechnique, UnknownName
+from massage_opt.kinematics import frame_pose
+from massage_opt.ocp import build_ocp, check_solution, solve_ocp
+from massage_opt.planner import load_plan, plan
+from massage_opt.problem import load_problem
+from massage_opt.robot import load_robot
+
+REFINE = 10  # samples per knot interval in the independent checks
+N_TEST = 40
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def scene(robot):
+    return default_scene(robot)
+
+
+@pytest.fixture(scope="module")
+def plans(robot, scene):
+    return {t: plan(t, robot, scene, knots=N_TEST) for t in ("press", "push", "vibrate")}
+
+
+def _fine(p):
+    """Exact samples of the piecewise-cubic joint path (constant jerk per interval),
+    re-implemented here so the check does not share code with the library."""
+    h = p.period / len(p.jerk)
+    out = {"t": [], "q": [], "dq": [], "ddq": []}
+    for k in range(len(p.jerk)):
+        for i in range(REFINE):
+            tau = i * h / REFINE
+            j = p.jerk[k]
+            out["t"].append(p.t[k] + tau)
+            out["q"].append(p.q[k] + p.dq[k] * tau + p.ddq[k] * tau**2 / 2 + j * tau**3 / 6)
+            out["dq"].append(p.dq[k] + p.ddq[k] * tau + j * tau**2 / 2)
+            out["ddq"].append(p.ddq[k] + j * tau)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize("technique", ["press", "push", "vibrate"])
+def test_constraints_hold_between_knots(plans, robot, scene, technique):
+    p = plans[technique]
+    assert p.success and p.status == "Solve_Succeeded"
+    lim = robot.limits
+    fine = _fine(p)
+    assert len(fine["t"]) == REFINE * (len(p.t) - 1)
+    tol = 1e-6
+    assert np.all(fine["q"] >= lim.lower - tol) and np.all(fine["q"] <= lim.upper + tol)
+    assert np.max(np.abs(fine["dq"]) / lim.velocity) <= 1 + 1e-6
+    assert np.max(np.abs(fine["ddq"]) / lim.acceleration) <= 1 + 1e-6
+    assert np.max(np.abs(p.jerk) / lim.jerk) <= 1 + 1e-6
+    problem = load_problem(technique)
+    cone = math.radians(problem.constraints.cone)
+    tpl_max = 0.0
+    from massage_opt.ocp.template import Template
+
+    template = Template(problem, scene, p.force.profile, p.period, p.amplitude)
+    ref = template.sample(fine["t"])
+    for k, q in enumerate(fine["q"]):
+        pose = scene.robot_base * frame_pose(robot, q, problem.tool)
+        x, y, z = pose.translation
+        n = scene.surface_normal(x, y)
+        angle = math.acos(np.clip(-pose.rotation[:, 2] @ n, -1, 1))
+        assert angle <= cone + 1e-6, (k, math.degrees(angle))
+        height = z - scene.surface_height(x, y)
+        if ref.contact[k]:
+            assert height >= -ref.depth_limit[k] - 1e-6  # ISO force limit via tissue
+        else:
+            assert height >= -1e-6, (k, height)  # no penetration outside contact
+        flange = (scene.robot_base * frame_pose(robot, q, robot.flange_frame)).translation
+        assert flange[2] - scene.surface_height(flange[0], flange[1]) >= 0.03 - 1e-6
+        tpl_max = max(tpl_max, float(np.linalg.norm(pose.translation - ref.position[k])))
+    # the template is fitted within the problem's stated tolerance, between knots too
+    assert tpl_max <= problem.constraints.position_tolerance
+    assert tpl_max == pytest.approx(p.template_error["position"], abs=1e-6)
+    assert p.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
+
+
+@pytest.mark.parametrize("technique", ["press", "push", "vibrate"])
+def test_cycle_is_periodic_and_follows_its_technique(plans, scene, technique):
+    p = plans[technique]
+    np.testing.assert_allclose(p.q[-1], p.q[0], atol=1e-7)
+    np.testing.assert_allclose(p.dq[-1], p.dq[0], atol=1e-6)
+    np.testing.assert_allclose(p.ddq[-1], p.ddq[0], atol=1e-5)
+    assert p.t[0] == 0 and p.t[-1] == pytest.approx(p.period)
+    target = scene.targets[p.meta["target"]]
+    if technique == "push":
+        # x = x0 + A sin(wt) along the body: 20 cm of travel, centred on the target
+        travel = np.ptp(p.tool_position[:, 0])
+        assert travel == pytest.approx(0.20, abs=0.006)
+        assert np.mean(p.tool_position[:, 0]) == pytest.approx(target.position[0], abs=0.003)
+        assert p.frequency == pytest.approx(0.36)
+    if technique == "press":
+        # on the normal through the target, indentation for f_d from the nominal tissue
+        offset = p.tool_position - target.position
+        lateral = offset - np.outer(offset @ target.normal, target.normal)
+        assert np.max(np.linalg.norm(lateral, axis=1)) < 0.002
+        depth = -(offset @ target.normal)
+        tissue = scene.regions[p.meta["region"]].tissue
+        assert np.max(depth) == pytest.approx(tissue.depth_for_force(p.f_d.max()), abs=0.003)
+        assert p.f_d.max() == pytest.approx(42.59, rel=0.02)
+        assert p.frequency == pytest.approx(0.14)
+    if technique == "vibrate":
+        assert p.contact.any() and not p.contact.all()  # approach, hold, retract
+        hold = p.f_d > 0
+        assert np.all(p.contact[hold])  # force only where the tool may indent
+        assert np.mean(p.f_d[hold]) == pytest.approx(20.07, abs=1.5)  # Table I mean
+        depth = -((p.tool_position - target.position) @ target.normal)
+        tissue = scene.regions[p.meta["region"]].tissue
+        assert np.max(depth) == pytest.approx(tissue.depth_for_force(20.07), abs=0.002)
+
+
+def test_check_detects_violations(robot, scene):
+    """The independent check is not a rubber stamp: a perturbed solution fails it."""
+    problem = load_problem("press")
+    ocp = build_ocp(problem, robot, scene, knots=30)
+    sol = solve_ocp(ocp)
+    assert sol.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
+    sol.q = sol.q.copy()
+    sol.q[:, 1] += 0.05  # shoulder 0.05 rad off: the palm leaves its template
+    check_solution(ocp, sol)
+    assert sol.violations["template_position"] > 0.01
+    sol.dq = sol.dq * 0 + 4.0
+    check_solution(ocp, sol)
+    assert sol.violations["joint_velocity"] >= 4.0 - 3.14 - 1e-9
+
+
+def test_fatrop_and_warm_start(robot, scene):
+    problem = load_problem("push")
+    ocp = build_ocp(problem, robot, scene, knots=30)
+    ref = solve_ocp(ocp)
+    warm = solve_ocp(ocp, warm_start=ref)
+    assert warm.success and warm.iterations <= ref.iterations
+    fat = solve_ocp(ocp, solver="fatrop")
+    assert fat.solver == "fatrop" and fat.success, fat.status
+    assert fat.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
+    np.testing.assert_allclose(fat.q, ref.q, atol=2e-3)
+    with pytest.raises(UnknownName, match="solver"):
+        solve_ocp(ocp, solver="snopt")
+
+
+def test_expert_beat_is_infeasible_with_achievable_values(robot, scene):
+    problem = load_problem("beat").with_solver(knots=20)
+    with pytest.raises(InfeasibleTechnique) as info:
+        plan(problem, robot, scene, search_rtol=0.05)
+    err = info.value
+    assert err.requested == {"frequency": pytest.approx(2.79), "amplitude": pytest.approx(0.165)}
+    f_max = err.achievable["max_frequency_at_amplitude"]
+    a_max = err.achievable["max_amplitude_at_frequency"]
+    # tool acceleration of a raised-cosine stroke A/2 (2 pi f)^2: ~25 m/s^2 requested
+    assert 0.165 / 2 * (2 * math.pi * 2.79) ** 2 == pytest.approx(25.4, abs=0.1)
+    assert 0.3 < f_max < 2.79
+    assert 0.0 < a_max < 0.165
+    assert "max_frequency_at_amplitude" in str(err)
+
+    # accept_nearest plans one of the two, records it, and the result is feasible
+    nearest = plan(problem, robot, scene, accept_nearest=True, search_rtol=0.05)
+    meta = nearest.meta
+    assert meta["accepted_nearest"] is True
+    assert meta["achievable"] == pytest.approx(err.achievable)
+    used = meta["used"]
+    assert used["frequency"] == pytest.approx(f_max) or used["amplitude"] == pytest.approx(a_max)
+    assert nearest.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
+    assert nearest.template_error["position"] <= problem.constraints.position_tolerance
+    # the paper's movement 1: lift, 3 cm shift (scaled) and a tilt about the body axis
+    lift = np.ptp(nearest.tool_position[:, 2])
+    assert lift == pytest.approx(used["amplitude"], abs=0.012)
+    top = int(np.argmax(nearest.tool_position[:, 2]))
+    scale = used["amplitude"] / 0.165
+    shift = nearest.tool_position[top, 0] - nearest.tool_position[0, 0]
+    assert shift == pytest.approx(0.03 * scale, abs=0.012)
+    z0, z1 = nearest.tool_rotation[0][:, 2], nearest.tool_rotation[top][:, 2]
+    tilt = math.degrees(math.acos(np.clip(z0 @ z1, -1, 1)))
+    assert tilt == pytest.approx(25.0 * scale, abs=6.0)
+
+
+def test_plan_round_trips_through_json(plans, tmp_path):
+    p = plans["press"]
+    path = p.to_json(tmp_path / "press.json")
+    back = load_plan(path)
+    np.testing.assert_array_equal(back.q, p.q)
+    np.testing.assert_array_equal(back.contact, p.contact)
+    assert back.meta == p.meta and back.joint_names == p.joint_names
+    assert back.force is not None
+    np.testing.assert_allclose(back.force(p.t), p.force(p.t))
+
+
+def test_cli_plan_writes_atomically_and_fails_cleanly(tmp_path, capsys):
+    from massage_opt.cli import main
+
+    out = tmp_path / "press.json"
+    assert main(["plan", "press", "--knots", "30", "--out", str(out)]) == 0
+    assert load_plan(out).technique == "press"
+    assert "Solve_Succeeded" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text((load_problem("press").source and open(load_problem("press").source).read())
+                   .replace("knots = 100", "knots = 2"))  # fmt: skip
+    target = tmp_path / "never.json"
+    assert main(["plan", "press", "--problem", str(bad), "--out", str(target)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "solver.knots" in err[0] and "[10, 2000]" in err[0]
+    assert not target.exists() and list(tmp_path.glob(".never*")) == []
