@@ -23,6 +23,13 @@ from .analysis.plots import (
 from .assembly import (
     mount_hand,
 )
+from .body import (
+    Region,
+    Scene,
+    Target,
+    Tissue,
+    default_scene,
+)
 from .errors import (
     ConfigurationError,
     FileFormatError,
@@ -51,6 +58,21 @@ from .kinematics import (
 )
 from .limits import (
     JointLimits,
+)
+from .ocp import (
+    OCP,
+    OCPSolution,
+    build_ocp,
+    solve_ocp,
+)
+from .planner import (
+    Plan,
+    load_plan,
+    plan,
+)
+from .problem import (
+    Problem,
+    load_problem,
 )
 from .recording import (
     Recording,
@@ -127,21 +149,29 @@ __all__ = [
     "KNOWN_ARMS",
     "LimitViolation",
     "MassageOptError",
+    "OCP",
+    "OCPSolution",
     "OnlineFilter",
     "PAPER_ROBOT",
+    "Plan",
     "PressProfile",
+    "Problem",
     "ProblemError",
     "ProfileFit",
     "PushProfile",
     "Recording",
+    "Region",
     "Robot",
     "SERVO_PERIOD",
     "SafetyViolation",
+    "Scene",
     "SolverFailure",
     "Spectrum",
     "SpeedLimitExceeded",
     "TECHNIQUES",
+    "Target",
     "TechniqueFit",
+    "Tissue",
     "ToleranceRule",
     "ToolSpeedLimit",
     "Trajectory",
@@ -154,9 +184,11 @@ __all__ = [
     "VibrateProfile",
     "Violation",
     "__version__",
+    "build_ocp",
     "check_twin",
     "compare",
     "concatenate",
+    "default_scene",
     "features",
     "fit_profile",
     "fit_technique",
@@ -164,17 +196,21 @@ __all__ = [
     "force_profile",
     "frame_jacobian",
     "frame_pose",
+    "load_plan",
+    "load_problem",
     "load_recording",
     "load_robot",
     "load_trajectory",
     "min_duration",
     "mount_hand",
+    "plan",
     "plot_recordings",
     "point_to_point",
     "retime",
     "save_recording",
     "session",
     "solve_ik",
+    "solve_ocp",
     "spectrum",
     "synthesize_recording",
     "through_waypoints",
