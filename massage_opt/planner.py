@@ -284,6 +284,9 @@ def find_achievable(ocp: Any, failed: Any = None, rtol: float = 0.01) -> tuple[A
         if A_req > 0:
             lo_a, hi_a, best_a = 0.0, A_req, None
             sol = solve(T_req, 0.0)
+            if not _feasible(sol):  # the failed request is a poor start for a tiny stroke
+                last = None
+                sol = solve(T_req, 0.0)
             if _feasible(sol):
                 best_a = sol
                 while (hi_a - lo_a) / A_req > rtol:
