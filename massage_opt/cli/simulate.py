@@ -1,0 +1,78 @@
+"""``massage-opt simulate SOURCE``: run a technique in PyBullet under the adaptive admittance
+and write the run log; prints the features against the expert and the tracking errors.
+
+SOURCE is a technique or problem name (planned now), a problem TOML file (planned now), a
+plan JSON (``massage-opt plan --out plan.json``) or a trajectory CSV/JSON (``massage-opt plan
+--out traj.csv``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import FileFormatError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "simulate", help="run a technique in PyBullet under the admittance and log it"
+    )
+    parser.add_argument(
+        "source", help="technique/problem name, problem .toml, plan .json or trajectory .csv"
+    )
+    parser.add_argument("--cycles", type=int, help="technique cycles (default: >= 5, >= 30 s)")
+    parser.add_argument("--duration", type=float, help="stop after this simulated time [s]")
+    parser.add_argument("--out", default=None, help="run log CSV (default <technique>_run.csv)")
+    parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    parser.set_defaults(func=run)
+
+
+def _load(source: str, robot, scene):
+    """A Plan or Trajectory from ``source`` (see the module docstring)."""
+    from ..planner import load_plan, plan
+    from ..problem import load_problem
+    from ..timing import load_trajectory, retime
+
+    path = Path(source)
+    if path.suffix.lower() in (".csv", ".json"):
+        if not path.is_file():
+            raise FileFormatError(str(path), "no such file")
+        if path.suffix.lower() == ".json":
+            try:
+                return retime(load_plan(path), robot.limits, method="ruckig")
+            except FileFormatError:
+                pass  # not a plan: a trajectory file then
+        return load_trajectory(path)
+    problem = load_problem(source)  # a name or a .toml; raises on unknown names
+    print(f"planning {problem.name} ...", file=sys.stderr, flush=True)
+    return retime(plan(problem, robot, scene, accept_nearest=True), robot.limits, method="ruckig")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..body import default_scene
+    from ..evaluate import evaluate_run
+    from ..robot import load_robot
+    from ..sim.run import simulate
+
+    robot = load_robot()
+    scene = default_scene(robot)
+    source = _load(args.source, robot, scene)
+
+    def progress(t: float, end: float) -> None:
+        print(f"  simulated {t:5.1f} / {end:.1f} s", file=sys.stderr, flush=True)
+
+    log = simulate(
+        source, robot=robot, scene=scene, cycles=args.cycles, duration=args.duration,
+        progress=progress, gui=args.gui,
+    )  # fmt: skip
+    technique = str(log.meta.get("technique") or "run")
+    out = Path(args.out or f"{technique}_run.csv")
+    log.to_csv(out)
+    print(f"real-time factor {log.meta['real_time_factor']:.2f}; run log: {out}")
+    if technique in ("beat", "press", "push", "vibrate"):
+        result = evaluate_run(log, technique)
+        print(result.expert.table())
+        for channel, err in result.tracking.items():
+            print(f"tracking ({channel}): RMS {err.rms:.2f} N, max {err.max:.2f} N")
+    return 0

@@ -1,0 +1,72 @@
+"""Differential IK: a Cartesian correction of the tool to a joint correction (Pinocchio).
+
+The admittance loop moves the tool by an offset along the surface normal on top of the
+planned joint trajectory. :class:`OffsetIK` turns that offset into joint positions with one
+damped-least-squares step per control period, warm-started from the previous period's joint
+correction, so the correction converges over a few periods while the offset changes slowly:
+
+    e = [p_ref + offset - p(q); log3(R_ref R(q)^T)]      (world-aligned, 6,)
+    dq = J^T (J J^T + lambda^2 I)^-1 e,   q <- q + dq
+
+with ``J`` the tool frame's LOCAL_WORLD_ALIGNED Jacobian (``frame_jacobian``) and ``q``
+the planned configuration plus the joint correction. The orientation of the plan is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .._validate import finite_array, positive
+from ..kinematics import frame_id
+
+
+class OffsetIK:
+    """Joint configuration that moves ``frame`` by a Cartesian offset from the plan.
+
+    Args:
+        robot: :class:`massage_opt.robot.Robot` (its arm-only Pinocchio model).
+        frame: Tool frame, e.g. ``"palm"``.
+        damping: Damping lambda of the least squares [m] (keeps steps bounded near
+            singularities).
+        max_correction: Largest |joint correction| per joint [rad].
+    """
+
+    def __init__(self, robot, frame: str, *, damping: float = 1e-3, max_correction: float = 0.5):
+        self.robot = robot
+        self.frame = frame
+        self._fid = frame_id(robot, frame)
+        self.damping = positive("damping", damping)
+        self.max_correction = positive("max_correction", max_correction)
+        self._data = robot.model.createData()
+        self.correction = np.zeros(robot.nq)
+        self.last_error = 0.0  # norm of the residual before the last step [m or rad]
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self.correction[:] = 0.0
+
+    def solve(self, q_ref, offset_base) -> np.ndarray:
+        """Joint positions [rad] placing the frame at its pose at ``q_ref`` moved by
+        ``offset_base`` (3,) [m] (in the base frame)."""
+        model, data, fid = self.robot.model, self._data, self._fid
+        q_ref = finite_array("q_ref", q_ref, (model.nq,))
+        offset = finite_array("offset_base", offset_base, (3,))
+        pin.framesForwardKinematics(model, data, q_ref)
+        target = pin.SE3(data.oMf[fid])
+        target.translation = target.translation + offset
+        q = q_ref + self.correction
+        pin.framesForwardKinematics(model, data, q)
+        cur = data.oMf[fid]
+        err = np.concatenate(
+            [target.translation - cur.translation, pin.log3(target.rotation @ cur.rotation.T)]
+        )
+        self.last_error = float(np.linalg.norm(err))
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        JJt = J @ J.T + self.damping**2 * np.eye(6)
+        dq = J.T @ np.linalg.solve(JJt, err)
+        self.correction = np.clip(self.correction + dq, -self.max_correction, self.max_correction)
+        return q_ref + self.correction
+
+
+__all__ = ["OffsetIK"]

@@ -1,0 +1,390 @@
+"""Evaluation of simulated runs against the paper: features vs the expert (Table I), side by
+side with the paper's robot (Table II), per-cell pass/fail, fidelity score, force tracking.
+
+Channels. The expert's force was measured under the treated surface (ZTC-II, FACTS.md §3);
+the paper's robot with its wrist FT 300-S. A run log has both: ``plate_force`` (the force
+plate under the simulated tissue) and ``wrist_force`` (the simulated FT 300-S, as the
+controller sees it). The comparison uses the plate by default, like the expert's instrument;
+the wrist channel's features are reported too.
+
+Window. Features are computed over the technique phase of the run (approach and retract
+excluded), in steady operation: from ``SETTLE_TIME`` after the first contact (the settling
+from the plan's nominal indentation to the measured force is reported in the tracking
+errors, not in the features). Vibrate uses the samples with the vibration module on (the
+technique proper: pressing and vibrating). For press, whose expert record never leaves the
+body (Table I minimum above 1 N), only the samples where the plan asks for contact
+(``f_d > 0``) are used, since a planned cycle may lift off while the expert kept the hand on.
+
+Tracking (press, push, vibrate): RMS and largest |f - f_d| [N] over the contact samples, also
+after the first second of contact (the settling from the plan's nominal indentation). For
+vibrate the arm holds the mean force and the vibration module makes the oscillation, so its
+error is also given against ``f_d`` averaged over one vibration period.
+
+Why a cell fails. Each failed cell gets a reason: if the plan's own desired force ``f_d``
+misses the cell too, the cause is upstream (the technique profile or the planner, e.g. a
+beat slowed down to the arm's limits); otherwise it is the execution (tracking, contact
+dynamics, sensing), and the reason gives the desired force's value for comparison.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .analysis.compare import DEFAULT_RULE, Comparison, ToleranceRule, compare
+from .analysis.features import FEATURE_NAMES, FEATURE_UNITS, Features, features
+from .errors import InvalidInput
+from .reference import EXPERT, PAPER_ROBOT
+
+TRACKED = ("press", "push", "vibrate")
+SETTLE_TIME = 1.0  # [s] of contact excluded from the "settled" tracking error
+CHANNELS = ("plate", "wrist")
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """Force-tracking error of one channel against f_d.
+
+    Attributes:
+        rms: Root mean square of f - f_d [N] over the contact samples.
+        max: Largest |f - f_d| [N].
+        rms_settled: RMS [N] after the first ``SETTLE_TIME`` of each contact segment.
+        max_settled: Largest |f - f_d| [N] after it.
+        n: Number of samples.
+        reference: ``"f_d"`` or ``"f_d (vibration-period mean)"``.
+    """
+
+    rms: float
+    max: float
+    rms_settled: float
+    max_settled: float
+    n: int
+    reference: str = "f_d"
+
+
+@dataclass
+class TechniqueEvaluation:
+    """One technique's run, evaluated.
+
+    Attributes:
+        technique: Technique name.
+        window: ``"technique"`` or ``"contact"`` (see the module docstring).
+        features: Features per channel (``"plate"``, ``"wrist"``) and of ``"f_d"``.
+        expert: Comparison of the chosen channel with Table I (7 cells).
+        paper_robot: Comparison of the paper's robot (Table II) with Table I.
+        tracking: Tracking errors per channel (press, push, vibrate); for vibrate also
+            ``"plate_mean"`` against the vibration-period mean of f_d.
+        reasons: Why each failed cell of ``expert`` failed (feature -> text).
+        meta: Run metadata (frequency used, real-time factor...).
+    """
+
+    technique: str
+    window: str
+    features: dict[str, Features]
+    expert: Comparison
+    paper_robot: Comparison
+    tracking: dict[str, TrackingError] = field(default_factory=dict)
+    reasons: dict[str, str] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serializable dict."""
+        return {
+            "technique": self.technique,
+            "window": self.window,
+            "features": {k: v.to_dict() for k, v in self.features.items()},
+            "expert": self.expert.to_dict(),
+            "paper_robot": self.paper_robot.to_dict(),
+            "tracking": {k: asdict(v) for k, v in self.tracking.items()},
+            "reasons": dict(self.reasons),
+            "meta": _jsonable(self.meta),
+        }
+
+
+@dataclass
+class Evaluation:
+    """All techniques: the Table II analog and the fidelity scores.
+
+    Attributes:
+        techniques: Per-technique evaluations, in order.
+        channel: Channel compared with the expert (``"plate"`` or ``"wrist"``).
+        rule: Tolerance rule.
+    """
+
+    techniques: dict[str, TechniqueEvaluation]
+    channel: str
+    rule: ToleranceRule = DEFAULT_RULE
+
+    @property
+    def score(self) -> int:
+        """Cells of ours within tolerance of the expert."""
+        return sum(e.expert.score for e in self.techniques.values())
+
+    @property
+    def total(self) -> int:
+        """Number of cells compared."""
+        return sum(e.expert.total for e in self.techniques.values())
+
+    @property
+    def paper_score(self) -> int:
+        """Cells of the paper's robot (Table II) within tolerance of the expert."""
+        return sum(e.paper_robot.score for e in self.techniques.values())
+
+    def table(self) -> str:
+        """The Table II analog: per technique and feature, expert | paper robot | ours,
+        each robot value with ok/FAIL under the rule, then the scores."""
+        lines = []
+        for name, ev in self.techniques.items():
+            lines.append(f"{name} (window: {ev.window}, channel: {self.channel})")
+            head = f"  {'feature':<15}{'expert':>9}{'paper robot':>18}{'ours':>16}"
+            lines.append(head)
+            for feature in FEATURE_NAMES:
+                mine = ev.expert.cell(name, feature)
+                paper = ev.paper_robot.cell(name, feature)
+                label = f"{feature} [{FEATURE_UNITS[feature]}]"
+                lines.append(
+                    f"  {label:<15}{mine.reference:>9.2f}"
+                    f"{paper.measured:>12.2f} {'ok' if paper.passed else 'FAIL':>5}"
+                    f"{mine.measured:>10.2f} {'ok' if mine.passed else 'FAIL':>5}"
+                )
+            for channel, err in ev.tracking.items():
+                lines.append(
+                    f"  tracking ({channel} vs {err.reference}): RMS {err.rms:.2f} N, max "
+                    f"{err.max:.2f} N; after {SETTLE_TIME:g} s: RMS {err.rms_settled:.2f} N, "
+                    f"max {err.max_settled:.2f} N"
+                )
+            lines.append("")
+        lines.append(
+            f"fidelity (cells within tolerance of Table I): ours {self.score}/{self.total}, "
+            f"paper robot {self.paper_score}/{self.total}"
+        )
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serializable dict (the ``report.json`` content)."""
+        return {
+            "channel": self.channel,
+            "rule": asdict(self.rule),
+            "score": self.score,
+            "paper_score": self.paper_score,
+            "total": self.total,
+            "techniques": {k: v.to_dict() for k, v in self.techniques.items()},
+        }
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    if n <= 1:
+        return x.copy()
+    kernel = np.ones(n) / n
+    pad = np.pad(x, (n // 2, n - 1 - n // 2), mode="edge")
+    return np.convolve(pad, kernel, mode="valid")
+
+
+def tracking_error(
+    t: np.ndarray, force: np.ndarray, f_d: np.ndarray, reference: str = "f_d"
+) -> TrackingError:
+    """Tracking error of ``force`` [N] against ``f_d`` [N] at times ``t`` [s]."""
+    if force.size == 0:
+        raise InvalidInput("force", "empty", "samples in contact")
+    e = force - f_d
+    # settled: at least SETTLE_TIME after the start of each contact segment
+    period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    starts = np.r_[True, np.diff(t) > 1.5 * period] if t.size > 1 else np.array([True])
+    seg_start = t[np.maximum.accumulate(np.where(starts, np.arange(t.size), 0))]
+    settled = t >= seg_start + SETTLE_TIME
+    es = e[settled] if settled.any() else e
+    return TrackingError(
+        float(np.sqrt(np.mean(e**2))),
+        float(np.max(np.abs(e))),
+        float(np.sqrt(np.mean(es**2))),
+        float(np.max(np.abs(es))),
+        int(e.size),
+        reference,
+    )
+
+
+def _features(x: np.ndarray, rate: float) -> Features:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # short quick runs: the record says its cycles
+        return features(x, rate)
+
+
+def window_mask(log: Any, technique: str) -> tuple[np.ndarray, str]:
+    """Boolean mask of the samples evaluated and the window's name (module docstring)."""
+    technique_phase = log.mask("technique")
+    if not technique_phase.any():
+        technique_phase = np.ones(len(log.t), dtype=bool)
+    contact = np.flatnonzero(technique_phase & (log.f_d > 0))
+    if contact.size:
+        # steady operation: from SETTLE_TIME after the first contact of the technique
+        technique_phase = technique_phase & (log.t >= log.t[contact[0]] + SETTLE_TIME)
+    if technique == "vibrate" and int(np.sum(technique_phase & log.vibration)) >= 16:
+        return technique_phase & log.vibration, "vibration on"
+    expert = EXPERT.get(technique)
+    if expert is not None and float(expert.min) > 1.0:
+        pressed = technique_phase & (log.f_d > 0)
+        if pressed.sum() >= 16:
+            return pressed, "contact"
+    return technique_phase, "technique"
+
+
+def evaluate_run(
+    log: Any,
+    technique: str | None = None,
+    *,
+    channel: str = "plate",
+    rule: ToleranceRule = DEFAULT_RULE,
+) -> TechniqueEvaluation:
+    """Evaluate one run log (see the module docstring).
+
+    Args:
+        log: A :class:`massage_opt.sim.run.RunLog`.
+        technique: Technique name (default: ``log.meta["technique"]``).
+        channel: ``"plate"`` (like the expert's ZTC-II) or ``"wrist"``.
+        rule: Tolerance rule.
+    """
+    if channel not in CHANNELS:
+        raise InvalidInput("channel", channel, f"one of {CHANNELS}")
+    technique = technique or str(log.meta.get("technique", ""))
+    if technique not in EXPERT:
+        raise InvalidInput("technique", technique, f"one of {sorted(EXPERT)}")
+    mask, window = window_mask(log, technique)
+    rate = log.rate
+    signals = {
+        "plate": log.plate_force[mask],
+        "wrist": log.wrist_force[mask],
+        "f_d": log.f_d[mask],
+    }
+    feats: dict[str, Features] = {}
+    for name, values in signals.items():
+        try:
+            feats[name] = _features(values, rate)
+        except InvalidInput:  # e.g. a short run whose window holds a constant f_d
+            if name == channel:
+                raise InvalidInput(
+                    "log",
+                    f"{technique} run of {log.t[-1]:.1f} s",
+                    f"a run whose steady window (from {SETTLE_TIME:g} s after the first "
+                    "contact) holds a varying force: run longer (more cycles)",
+                ) from None
+    mine = compare({technique: feats[channel]}, EXPERT, rule)
+    paper = compare({technique: PAPER_ROBOT[technique]}, EXPERT, rule)
+    planned = compare({technique: feats["f_d"]}, EXPERT, rule) if "f_d" in feats else None
+    tracking: dict[str, TrackingError] = {}
+    if technique in TRACKED:
+        # tracking covers every contact sample of the technique, the settling included
+        contact = log.mask("technique") & (log.f_d > 0)
+        t = log.t[contact]
+        for ch, values in (("plate", log.plate_force), ("wrist", log.wrist_force)):
+            tracking[ch] = tracking_error(t, values[contact], log.f_d[contact])
+        if technique == "vibrate":
+            freq = float(log.meta.get("technique_frequency") or 7.49)
+            n = max(1, int(round(rate / freq)))
+            f_mean = _moving_mean(log.f_d, n)
+            tracking["plate_mean"] = tracking_error(
+                t, log.plate_force[contact], f_mean[contact], "f_d (vibration-period mean)"
+            )
+    reasons = {}
+    for cell in mine.failed():
+        if planned is None:
+            reasons[cell.feature] = (
+                "not diagnosed: the desired force is constant over this window (a short run)"
+            )
+            continue
+        planned_cell = planned.cell(technique, cell.feature)
+        unit = "" if FEATURE_UNITS[cell.feature] == "-" else FEATURE_UNITS[cell.feature]
+        if not planned_cell.passed:
+            why = (
+                f"upstream: the plan's desired force already gives "
+                f"{planned_cell.measured:.2f} {unit} (expert {cell.reference:.2f} {unit}, "
+                f"tolerance {cell.tolerance:.2f})"
+            )
+            used = log.meta.get("used", {})
+            requested = log.meta.get("requested", {})
+            if (
+                cell.feature == "frequency"
+                and used
+                and requested
+                and (
+                    abs(float(used.get("frequency", 0)) - float(requested.get("frequency", 0)))
+                    > 1e-6
+                )
+            ):
+                why += (
+                    f"; the planner slowed the cycle from {float(requested['frequency']):.2f} "
+                    f"Hz to {float(used['frequency']):.2f} Hz to stay within the arm's limits"
+                )
+            if window == "technique" and cell.feature == "min" and float(log.f_d[mask].min()) <= 0:
+                why += "; the plan lifts the tool off between cycles"
+        else:
+            why = (
+                f"execution: the plan's desired force gives {planned_cell.measured:.2f} {unit}, "
+                f"the simulated {channel} force {cell.measured:.2f} {unit}"
+            )
+            if cell.feature in ("std", "kurtosis", "skew") and technique == "vibrate":
+                why += " (the vibration module's stroke sets the oscillation, not f_d)"
+            if technique == "beat":
+                why += " (position mode: the strike's force follows the contact dynamics)"
+        reasons[cell.feature] = why
+    meta = {
+        k: log.meta.get(k)
+        for k in (
+            "technique",
+            "tool",
+            "region",
+            "target",
+            "used",
+            "requested",
+            "real_time_factor",
+            "simulated_time",
+            "wall_time",
+            "tissue_patches",
+        )
+        if k in log.meta
+    }
+    return TechniqueEvaluation(technique, window, feats, mine, paper, tracking, reasons, meta)
+
+
+def evaluate(
+    logs: Mapping[str, Any], *, channel: str = "plate", rule: ToleranceRule = DEFAULT_RULE
+) -> Evaluation:
+    """Evaluate several runs ``{technique: RunLog}``: the Table II analog and scores."""
+    if not isinstance(logs, Mapping) or not logs:
+        raise InvalidInput("logs", logs, "a non-empty mapping {technique: RunLog}")
+    return Evaluation(
+        {name: evaluate_run(log, name, channel=channel, rule=rule) for name, log in logs.items()},
+        channel,
+        rule,
+    )
+
+
+__all__ = [
+    "SETTLE_TIME",
+    "TRACKED",
+    "Evaluation",
+    "TechniqueEvaluation",
+    "TrackingError",
+    "evaluate",
+    "evaluate_run",
+    "tracking_error",
+    "window_mask",
+]

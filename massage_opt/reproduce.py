@@ -1,0 +1,244 @@
+"""Reproduce the paper's experiment end to end: problems -> plan -> retime -> simulate ->
+compare, for the four techniques, and write the results.
+
+:func:`reproduce` loads each shipped problem (``problems/<technique>.toml``), plans one cycle
+(:func:`massage_opt.planner.plan`; a request the arm cannot meet -- the beat at the expert's
+rate -- is planned at the nearest feasible rate and the report says so), retimes it at the
+8 ms control period on its own timing (Ruckig), runs a session of enough cycles in PyBullet
+under the adaptive admittance (:func:`massage_opt.sim.run.simulate`) and evaluates the force
+against the expert and the paper's robot (:mod:`massage_opt.evaluate`).
+
+Written to ``out`` (each file atomically, ``report.json`` last):
+
+* ``report.json`` -- per technique the features (plate, wrist, f_d), the per-cell pass/fail
+  against Table I with reasons, the tracking errors, the plan and run diagnostics;
+* ``table.txt`` -- the Table II analog (expert | paper robot | ours);
+* ``fig7.png`` -- force curve and spectrum per technique (the layout of the paper's Fig. 7);
+  ``<technique>_force.png`` one per technique;
+* ``<technique>_run.csv`` -- the run logs.
+
+All data produced here is simulated (labelled ``synthetic``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidInput, UnknownTechnique
+
+log = logging.getLogger(__name__)
+
+TECHNIQUES = ("beat", "press", "push", "vibrate")
+DEFAULT_OUT = "reproduce_out"
+QUICK_TIME = 6.0  # [s] of technique per run with quick=True
+QUICK_CYCLES = 2
+
+
+@dataclass
+class ReproduceResult:
+    """What :func:`reproduce` produced.
+
+    Attributes:
+        evaluation: The :class:`massage_opt.evaluate.Evaluation`.
+        logs: Run logs by technique.
+        plans: Planner results by technique.
+        files: Files written, by role.
+        timings: Wall time per stage and technique [s].
+        out: Output directory.
+    """
+
+    evaluation: Any
+    logs: dict[str, Any]
+    plans: dict[str, Any]
+    files: dict[str, Path] = field(default_factory=dict)
+    timings: dict[str, dict[str, float]] = field(default_factory=dict)
+    out: Path = Path(DEFAULT_OUT)
+
+
+def _atomic_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _plot(logs: dict[str, Any], evaluation: Any, out: Path) -> dict[str, Path]:
+    """Fig. 7 layout with the TECHNIQUES engineer's plot helper (plate channel, window)."""
+    from .analysis.plots import plot_recordings
+    from .evaluate import window_mask
+    from .recording import Recording
+    from .reference import EXPERT
+
+    recs = {}
+    for name, run in logs.items():
+        mask, _ = window_mask(run, name)
+        # a contact-only window is concatenated, so lay it on a uniform grid
+        t = run.t[mask][0] + run.period * np.arange(int(mask.sum()))
+        recs[name] = Recording(
+            t,
+            run.plate_force[mask],
+            synthetic=True,
+            source="PyBullet simulation (force plate)",
+            technique=name,
+        )
+    files = {"fig7": out / "fig7.png"}
+    plot_recordings(
+        recs,
+        files["fig7"],
+        reference=EXPERT,
+        title="Simulated robot massage: force (plate) and spectrum",
+    )
+    for name, rec in recs.items():
+        path = out / f"{name}_force.png"
+        plot_recordings(
+            {name: rec},
+            path,
+            reference=EXPERT,
+            title=f"Simulated {name}: force (plate) and spectrum",
+        )
+        files[f"{name}_figure"] = path
+    return files
+
+
+def reproduce(
+    out: str | os.PathLike[str] = DEFAULT_OUT,
+    *,
+    quick: bool = False,
+    techniques: Sequence[str] = TECHNIQUES,
+    robot: Any = None,
+    scene: Any = None,
+    progress: Callable[[str], None] | None = None,
+    plots: bool = True,
+) -> ReproduceResult:
+    """Run the whole pipeline for ``techniques`` and write the results to ``out``.
+
+    Args:
+        out: Output directory (created).
+        quick: Short runs (about ``QUICK_TIME`` s of technique each) for a smoke test.
+        techniques: Subset of :data:`TECHNIQUES`.
+        robot: Robot (default the Zu7); scene: scene (default :func:`default_scene`).
+        progress: Called with one line of text per step (the CLI prints them).
+        plots: Write the figures.
+    """
+    from .body import default_scene
+    from .evaluate import evaluate
+    from .planner import plan
+    from .problem import load_problem
+    from .robot import load_robot
+    from .sim.run import MIN_TECHNIQUE_TIME, simulate
+    from .timing import retime
+
+    for name in techniques:
+        if name not in TECHNIQUES:
+            raise UnknownTechnique(name, TECHNIQUES)
+    if not techniques:
+        raise InvalidInput("techniques", techniques, f"a non-empty subset of {TECHNIQUES}")
+    say = progress or (lambda line: log.info("%s", line))
+    out = Path(out)
+    robot = load_robot() if robot is None else robot
+    scene = default_scene(robot) if scene is None else scene
+    logs: dict[str, Any] = {}
+    plans: dict[str, Any] = {}
+    timings: dict[str, dict[str, float]] = {}
+    for name in techniques:
+        times: dict[str, float] = {}
+        t0 = time.perf_counter()
+        problem = load_problem(name)
+        say(f"[{name}] planning ({problem.path if hasattr(problem, 'path') else name})")
+        p = plan(problem, robot, scene, accept_nearest=True)
+        times["plan"] = time.perf_counter() - t0
+        plans[name] = p
+        used = p.meta.get("used", {})
+        say(
+            f"[{name}] planned in {times['plan']:.1f} s: "
+            f"{float(used.get('frequency', p.frequency)):.3g} Hz"
+            + (" (nearest feasible)" if p.meta.get("accepted_nearest") else "")
+        )
+        t1 = time.perf_counter()
+        cycle = retime(p, robot.limits, method="ruckig")
+        times["retime"] = time.perf_counter() - t1
+        min_time = QUICK_TIME if quick else MIN_TECHNIQUE_TIME
+        cycles = None
+        if quick:
+            cycles = max(QUICK_CYCLES, int(-(-QUICK_TIME // cycle.duration)))
+
+        def report(t: float, t_end: float, name: str = name) -> None:
+            say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
+
+        t2 = time.perf_counter()
+        run = simulate(
+            cycle, robot=robot, scene=scene, cycles=cycles, min_time=min_time, progress=report
+        )
+        times["simulate"] = time.perf_counter() - t2
+        run.meta.setdefault("used", used)
+        run.meta.setdefault("requested", p.meta.get("requested", {}))
+        logs[name] = run
+        timings[name] = times
+        say(
+            f"[{name}] simulated {run.meta['simulated_time']:.1f} s in {times['simulate']:.1f} s "
+            f"({run.meta['real_time_factor']:.2f}x real time)"
+        )
+    evaluation = evaluate(logs)
+    files: dict[str, Path] = {}
+    for name, run in logs.items():
+        files[f"{name}_run"] = run.to_csv(out / f"{name}_run.csv")
+    if plots:
+        say("writing figures")
+        files.update(_plot(logs, evaluation, out))
+    table = evaluation.table()
+    files["table"] = _atomic_text(out / "table.txt", table + "\n")
+    report = {
+        "format": "massage_opt.reproduce",
+        "version": 1,
+        "synthetic": True,
+        "note": "simulated (PyBullet) robot runs compared with the seed paper's Tables I-II",
+        "quick": bool(quick),
+        **evaluation.to_dict(),
+        "plans": {
+            name: {
+                "frequency": float(p.frequency),
+                "period": float(p.period),
+                "amplitude": float(p.amplitude),
+                "status": p.status,
+                "success": bool(p.success),
+                "solve_time": float(p.solve_time),
+                "total_time": float(p.total_time),
+                "meta": p.meta,
+            }
+            for name, p in plans.items()
+        },
+        "timings": timings,
+        "files": {k: v.name for k, v in files.items()},
+    }
+    files["report"] = _atomic_text(
+        out / "report.json", json.dumps(_clean(report), indent=2) + "\n"
+    )
+    say(f"wrote {out / 'report.json'}")
+    return ReproduceResult(evaluation, logs, plans, files, timings, out)
+
+
+def _clean(value: Any) -> Any:
+    from .evaluate import _jsonable
+
+    return _jsonable(value)
+
+
+__all__ = ["DEFAULT_OUT", "TECHNIQUES", "ReproduceResult", "reproduce"]

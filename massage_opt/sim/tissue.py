@@ -1,0 +1,260 @@
+"""The mannequin's soft tissue in PyBullet: a grid of rigid skin patches on prismatic joints.
+
+PyBullet's rigid contact (or its linear ``contactStiffness``) cannot give a nonlinear,
+damped tissue (MEASURED.md "PyBullet"). What works (MEASURED.md "A nonlinear tissue law
+in PyBullet (checked)"): a rigid skin patch on a prismatic joint with its default motor
+disabled (``VELOCITY_CONTROL``, force 0), driven each physics step by ``TORQUE_CONTROL``
+with a Hunt–Crossley force plus its own weight. The tool then meets the patch through
+ordinary rigid contact and the contact force equals the tissue law, without chatter.
+
+One patch moves as a whole, so the layer is a grid of small patches (one PyBullet multibody,
+all joints read with ``getJointStates`` and driven with ``setJointMotorControlArray`` in one
+call each). Each patch sinks along the skin normal at its centre. Its collision shape is a
+large sphere (radius ``cap_radius``) whose top touches the skin surface of
+:class:`massage_opt.body.Scene` there: neighbouring caps overlap, so the skin is smooth to
+within ``patch^2 / (8 R)`` (under 1 mm), and a tool sliding along the body meets the next
+patch on a slope that pushes it down instead of on a vertical edge that would stop it.
+
+The force law is that of the indentation, shared by the patches it covers. With ``x_max``
+the deepest patch (the tool's indentation) and ``S`` the patches pressed in::
+
+    F_i = k_i x_max^n (1 + lam_i xdot_max) * x_i^n / sum_{j in S} x_j^n
+
+so the total is the region law ``F = k x^n (1 + lam xdot)`` of
+:class:`massage_opt.body.Tissue` for any tool (sphere, bar, flat palm) wherever it sits on
+the grid, and a patch that joins the contact with a tiny depth takes a tiny share: the force
+does not jump when a stroke spreads the contact over a new patch. (A bed of independent
+springs would make a flat palm ``N`` times stiffer than a point and jump by ``1/N`` at every
+patch edge.)
+
+The force plate (the expert's ZTC-II, FACTS.md §3) reads the sum of the patches' tissue
+forces: what the tissue transmits to the table, without the patches' weight (tared).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import finite_array, positive
+from ..body import Scene
+from ..errors import UnknownName
+
+log = logging.getLogger(__name__)
+
+PATCH_MASS = 0.05  # [kg] light, so the patch follows the tool without ringing
+_REST_STIFFNESS = 3000.0  # [N/m] holds a patch at rest when nothing presses it
+_REST_DAMPING = 25.0  # [N*s/m] about critical for the patch on its rest spring
+_STOP_STIFFNESS = 2.0e5  # [N/m] past the tissue's thickness: the bone / table
+
+
+def _frame_from_normal(normal: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) whose z axis is ``normal`` and whose x axis stays in the x–z plane."""
+    z = normal / np.linalg.norm(normal)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])
+
+
+def _quat_xyzw(rot: np.ndarray) -> list[float]:
+    from scipy.spatial.transform import Rotation
+
+    return list(Rotation.from_matrix(rot).as_quat())
+
+
+@dataclass
+class PatchState:
+    """State of every patch after a physics step (arrays of shape (N,)).
+
+    Attributes:
+        depth: Indentation along the patch normal [m] (> 0 pressed in).
+        rate: Indentation rate [m/s].
+        force: Tissue force of each patch [N] (what the force plate sums).
+    """
+
+    depth: np.ndarray
+    rate: np.ndarray
+    force: np.ndarray
+
+
+class TissueLayer:
+    """A grid of skin patches covering ``x_range`` x ``y_range`` of the scene's surface.
+
+    Args:
+        client: PyBullet physics client id.
+        scene: The patient scene (surface, regions and their tissue).
+        x_range: (min, max) world x [m] the grid covers.
+        y_range: (min, max) world y [m].
+        patch_size: Spacing of the patch grid [m].
+        cap_radius: Radius of each patch's spherical cap [m].
+        gravity: Gravity [m/s^2] (the patches' weight is compensated).
+    """
+
+    def __init__(
+        self,
+        client: int,
+        scene: Scene,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+        *,
+        patch_size: float = 0.025,
+        cap_radius: float = 0.10,
+        gravity: float = 9.81,
+    ) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.client = client
+        self.scene = scene
+        self.patch_size = positive("patch_size", patch_size)
+        self.cap_radius = positive("cap_radius", cap_radius)
+        self.gravity = gravity
+        xr = finite_array("x_range", x_range, (2,))
+        yr = finite_array("y_range", y_range, (2,))
+        nx = max(1, int(np.ceil((xr[1] - xr[0]) / self.patch_size)))
+        ny = max(1, int(np.ceil((yr[1] - yr[0]) / self.patch_size)))
+        xs = 0.5 * (xr[0] + xr[1]) + (np.arange(nx) - (nx - 1) / 2) * self.patch_size
+        ys = 0.5 * (yr[0] + yr[1]) + (np.arange(ny) - (ny - 1) / 2) * self.patch_size
+        centres, normals, regions = [], [], []
+        for x in xs:
+            for y in ys:
+                try:
+                    region = scene.region_at(x, y)
+                except Exception:  # off the body: no tissue there
+                    continue
+                centres.append(scene.surface_point(x, y))
+                normals.append(scene.surface_normal(x, y))
+                regions.append(region.name)
+        self.centres = np.array(centres)
+        self.normals = np.array(normals)
+        self.regions = tuple(regions)
+        self.n = len(regions)
+        self._k = np.array([scene.regions[r].tissue.stiffness for r in regions])
+        self._n_exp = np.array([scene.regions[r].tissue.exponent for r in regions])
+        self._lam = np.array([scene.regions[r].tissue.damping for r in regions])
+        self._thickness = np.array([scene.regions[r].tissue.thickness for r in regions])
+        self._factor = np.ones(self.n)
+        self.offset = np.zeros(3)
+        r = self.cap_radius
+        col = p.createCollisionShape(
+            p.GEOM_SPHERE, radius=r, collisionFramePosition=[0, 0, -r], physicsClientId=client
+        )
+        half = [self.patch_size / 2, self.patch_size / 2, 0.002]
+        vis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=half,
+            visualFramePosition=[0, 0, -0.002],
+            rgbaColor=[0.9, 0.75, 0.6, 1],
+            physicsClientId=client,
+        )
+        self.body = p.createMultiBody(
+            baseMass=0,
+            basePosition=[0, 0, 0],
+            linkMasses=[PATCH_MASS] * self.n,
+            linkCollisionShapeIndices=[col] * self.n,
+            linkVisualShapeIndices=[vis] * self.n,
+            linkPositions=[list(c) for c in self.centres],
+            linkOrientations=[_quat_xyzw(_frame_from_normal(nm)) for nm in self.normals],
+            linkInertialFramePositions=[[0, 0, 0]] * self.n,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * self.n,
+            linkParentIndices=[0] * self.n,
+            linkJointTypes=[p.JOINT_PRISMATIC] * self.n,
+            linkJointAxis=[[0, 0, 1]] * self.n,
+            physicsClientId=client,
+        )
+        self.joints = list(range(self.n))
+        # Disable the default velocity motors, or they would hold every patch rigidly.
+        p.setJointMotorControlArray(
+            self.body,
+            self.joints,
+            p.VELOCITY_CONTROL,
+            forces=[0.0] * self.n,
+            physicsClientId=client,
+        )
+        for j in self.joints:
+            p.changeDynamics(
+                self.body,
+                j,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                physicsClientId=client,
+            )
+            # The caps overlap their neighbours: keep those pairs out of the broadphase
+            # (group 2 collides only with group 1, everything else), or the step cost
+            # grows with the square of the number of patches.
+            p.setCollisionFilterGroupMask(self.body, j, 2, 1, physicsClientId=client)
+            # Oiled skin: frictionless contact (it also makes each contact 3x cheaper).
+            p.changeDynamics(self.body, j, lateralFriction=0.0, physicsClientId=client)
+        # Gravity along each patch's axis, compensated so the patch rests on the skin.
+        self._weight_along_axis = PATCH_MASS * gravity * self.normals[:, 2]
+        self.state = PatchState(np.zeros(self.n), np.zeros(self.n), np.zeros(self.n))
+        log.info("tissue layer: %d patches of %.3f m", self.n, self.patch_size)
+
+    # -- driving ---------------------------------------------------------------------------
+    def step(self) -> PatchState:
+        """Read every patch and apply its tissue force for the next physics step."""
+        p = self._p
+        states = p.getJointStates(self.body, self.joints, physicsClientId=self.client)
+        q = np.fromiter((s[0] for s in states), float, self.n)
+        dq = np.fromiter((s[1] for s in states), float, self.n)
+        depth, rate = -q, -dq
+        x = np.maximum(depth, 0.0)
+        force = np.zeros(self.n)
+        pressed = x > 0.0
+        if pressed.any():
+            deepest = int(np.argmax(x))
+            x_max, rate_max = x[deepest], rate[deepest]
+            xn = x**self._n_exp
+            share = xn / xn[pressed].sum()
+            k = self._k * self._factor
+            law = k * x_max ** self._n_exp[deepest] * (1.0 + self._lam * rate_max)
+            force = np.maximum(law, 0.0) * share
+            # past the tissue's thickness: bone / table, a stiff linear stop per patch
+            force += _STOP_STIFFNESS * np.maximum(depth - self._thickness, 0.0)
+        lifted = depth < 0.0
+        applied = force + self._weight_along_axis
+        applied[lifted] -= _REST_STIFFNESS * q[lifted] + _REST_DAMPING * dq[lifted]
+        p.setJointMotorControlArray(
+            self.body,
+            self.joints,
+            p.TORQUE_CONTROL,
+            forces=list(applied),
+            physicsClientId=self.client,
+        )
+        self.state = PatchState(depth, rate, force)
+        return self.state
+
+    @property
+    def plate_force(self) -> float:
+        """Total force the tissue transmits to the table [N] (the force plate, tared)."""
+        return float(self.state.force.sum())
+
+    # -- faults ----------------------------------------------------------------------------
+    def set_region_stiffness(self, region: str, factor: float) -> None:
+        """Scale region ``region``'s stiffness k by ``factor`` (> 0) from now on: a patient
+        who tenses (factor > 1) or relaxes. Factors do not compound: 1.0 restores it."""
+        if region not in self.scene.regions:
+            raise UnknownName("region", region, self.scene.regions)
+        f = positive("factor", factor)
+        mask = np.array([r == region for r in self.regions], dtype=bool)
+        self._factor[mask] = f
+
+    def region_stiffness_factor(self, region: str) -> float:
+        """The factor last set for ``region`` (1.0 by default)."""
+        mask = np.array([r == region for r in self.regions], dtype=bool)
+        return float(self._factor[mask][0]) if mask.any() else 1.0
+
+    def shift(self, offset) -> None:
+        """Move the whole layer (the patient moves) by ``offset`` (3,) [m] in world."""
+        off = finite_array("offset", offset, (3,))
+        self.offset = off.copy()
+        self._p.resetBasePositionAndOrientation(
+            self.body, list(off), [0, 0, 0, 1], physicsClientId=self.client
+        )
+
+
+__all__ = ["PatchState", "TissueLayer"]

@@ -1,0 +1,286 @@
+"""PyBullet execution: the tissue law, the sensors, each technique end to end under the
+controller, a stiffness step mid-press, and a tiny reproduce run. Short simulated times."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from massage_opt.body import default_scene
+from massage_opt.errors import UnknownName
+from massage_opt.sim.sensors import ForcePlate, WristSensor
+from massage_opt.sim.tissue import TissueLayer
+
+pb = pytest.importorskip("pybullet")
+
+
+# ----------------------------------------------------------------------- tissue + probe
+
+
+def _probe(client, position, shape):
+    """A position-controlled probe on a vertical prismatic joint (a stand-in tool)."""
+    if shape == "sphere":
+        col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.02, physicsClientId=client)
+        half = 0.02
+    else:  # a flat 9 x 10 cm pad, like the palm
+        col = pb.createCollisionShape(
+            pb.GEOM_BOX, halfExtents=[0.045, 0.05, 0.0125], physicsClientId=client
+        )
+        half = 0.0125
+    body = pb.createMultiBody(
+        0,
+        -1,
+        -1,
+        list(position + np.array([0, 0, half])),
+        linkMasses=[1.0],
+        linkCollisionShapeIndices=[col],
+        linkVisualShapeIndices=[-1],
+        linkPositions=[[0, 0, 0]],
+        linkOrientations=[[0, 0, 0, 1]],
+        linkInertialFramePositions=[[0, 0, 0]],
+        linkInertialFrameOrientations=[[0, 0, 0, 1]],
+        linkParentIndices=[0],
+        linkJointTypes=[pb.JOINT_PRISMATIC],
+        linkJointAxis=[[0, 0, -1]],
+        physicsClientId=client,
+    )
+    return body
+
+
+def _press(client, layer, probe, depth, steps=800):
+    for k in range(steps):
+        target = min(depth, depth * k / 400)
+        pb.setJointMotorControl2(
+            probe,
+            0,
+            pb.POSITION_CONTROL,
+            targetPosition=target,
+            force=5000,
+            positionGain=0.5,
+            physicsClientId=client,
+        )
+        layer.step()
+        pb.stepSimulation(physicsClientId=client)
+    contacts = pb.getContactPoints(probe, layer.body, physicsClientId=client)
+    return sum(c[9] * c[7][2] for c in contacts)
+
+
+@pytest.fixture
+def client():
+    cid = pb.connect(pb.DIRECT)
+    pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+    pb.setTimeStep(0.001, physicsClientId=cid)
+    yield cid
+    pb.disconnect(cid)
+
+
+@pytest.mark.parametrize("shape", ["sphere", "pad"])
+def test_tissue_reproduces_region_law(client, shape):
+    scene = default_scene()
+    layer = TissueLayer(client, scene, (0.36, 0.52), (-0.03, 0.13), patch_size=0.03)
+    assert set(layer.regions) == {"lumbar"}
+    centre = layer.centres[np.argmin(np.linalg.norm(layer.centres[:, :2] - [0.44, 0.05], axis=1))]
+    probe = _probe(client, centre, shape)
+    tissue = scene.regions[layer.regions[0]].tissue
+    for depth in (0.006, 0.015, 0.021):  # up to ~110 N: beyond the expert table's 82 N
+        contact = _press(client, layer, probe, depth)  # normal on the tissue, towards the probe
+        x = layer.state.depth.max()
+        law = tissue.force(x)
+        assert layer.plate_force == pytest.approx(law, rel=1e-3)  # the plate is the law
+        # and the tool feels it (the caps' tilted normals take a few % sideways)
+        assert contact == pytest.approx(law, rel=0.05)
+        assert np.all(np.isfinite(layer.state.force))
+    # steady hold: no chatter
+    forces = []
+    for _ in range(200):
+        layer.step()
+        pb.stepSimulation(physicsClientId=client)
+        forces.append(layer.plate_force)
+    assert np.std(forces) < 0.01 * np.mean(forces)
+
+
+def test_region_stiffness_factor_scales_force(client):
+    scene = default_scene()
+    layer = TissueLayer(client, scene, (0.36, 0.52), (-0.03, 0.13), patch_size=0.03)
+    probe = _probe(client, layer.centres[4], "sphere")
+    _press(client, layer, probe, 0.01)
+    base = layer.plate_force
+    for region in scene.regions:
+        layer.set_region_stiffness(region, 2.0)
+    _press(client, layer, probe, 0.01, steps=400)
+    assert layer.plate_force > 1.3 * base  # stiffer tissue pushes back harder at ~same depth
+    with pytest.raises(UnknownName):
+        layer.set_region_stiffness("nowhere", 2.0)
+
+
+# ----------------------------------------------------------------------------- sensors
+
+
+def test_wrist_sensor_rate_noise_range_resolution_and_faults():
+    s = WristSensor(seed=3)
+    rot = np.eye(3)
+    for k in range(50):  # 50 ms out of contact: bias samples
+        s.update(k * 0.001, np.array([0.0, 0.0, -18.5]), rot)
+    s.calibrate()
+    stamps, values = [], []
+    for k in range(50, 150):
+        sample = s.update(k * 0.001, np.array([0.0, 0.0, 10.0 - 18.5]), rot)
+        stamps.append(sample.stamp)
+        values.append(sample.force[2])
+    assert np.allclose(np.diff(sorted(set(stamps))), 0.01, atol=1e-6)  # 100 Hz, held
+    assert abs(np.mean(values) - 10.0) < 0.1 and 0.02 < np.std(values) < 0.3  # 0.1 N noise
+    steps = (np.array(values) - values[0]) / 0.01  # the stream is quantized before the bias
+    assert np.allclose(steps, np.round(steps), atol=1e-6)
+    big = s.update(0.2, np.array([0.0, 0.0, 500.0]), rot)
+    assert big.saturated and big.force[2] <= 300.0 + 18.5 + 0.2  # range minus the bias
+    s.dropout(True)
+    held = s.update(0.3, np.zeros(3), rot)
+    assert held.stamp == big.stamp  # no new sample: the stamp stops
+    s.dropout(False)
+    s.freeze(True)
+    a = s.update(0.4, np.zeros(3), rot)
+    b = s.update(0.5, np.ones(3), rot)
+    assert b.stamp > a.stamp and np.array_equal(a.force, b.force)
+
+
+def test_force_plate_averages_and_faults():
+    plate = ForcePlate()
+    for f in (1.0, 2.0, 3.0):
+        plate.accumulate(f)
+    assert plate.read(0.008) == pytest.approx(2.0)
+    plate.freeze(True)
+    plate.accumulate(10.0)
+    assert plate.read(0.016) == pytest.approx(2.0) and plate.stamp == 0.016
+
+
+# ----------------------------------------------------------------- techniques end to end
+
+
+@pytest.fixture(scope="module")
+def plans():
+    from massage_opt.planner import plan
+    from massage_opt.problem import load_problem
+    from massage_opt.robot import load_robot
+
+    robot = load_robot()
+    scene = default_scene(robot)
+    out = {}
+    for name in ("press", "push", "vibrate", "beat"):
+        problem = load_problem(name)
+        if name == "beat":  # the expert's 2.79 Hz is beyond the arm: plan a feasible rate
+            problem = dataclasses.replace(
+                problem, timing=dataclasses.replace(problem.timing, frequency=1.1)
+            )
+        out[name] = plan(problem, robot, scene, knots=30)
+    return robot, scene, out
+
+
+def _run(plans, name, **kw):
+    from massage_opt.sim.run import simulate
+
+    robot, scene, p = plans
+    return simulate(p[name], robot=robot, scene=scene, **kw)
+
+
+def _contact(log):
+    return log.mask("technique") & (log.f_d > 0)
+
+
+def test_press_tracks_desired_force(plans):
+    log = _run(plans, "press", cycles=1, duration=3.5)
+    assert np.all(np.isfinite(log.q)) and np.all(np.isfinite(log.plate_force))
+    m = _contact(log) & (log.t > log.t[_contact(log)][0] + 1.5)
+    assert m.sum() > 100
+    err = log.plate_force[m] - log.f_d[m]
+    assert np.sqrt(np.mean(err**2)) < 1.5  # [N] after settling
+    assert log.plate_force.max() < plans[1].regions["lumbar"].max_force
+    # the wrist channel sees the same force as the plate (sensor model, bias, payload)
+    assert np.abs(log.wrist_force[m] - log.plate_force[m]).mean() < 1.0
+
+
+def test_push_strokes_along_the_body_in_contact(plans):
+    log = _run(plans, "push", cycles=1)
+    tech = log.mask("technique")
+    assert np.ptp(log.tool_pose[tech, 0]) > 0.15  # a ~20 cm stroke
+    c = _contact(log)
+    assert log.plate_force[c].min() > 0.0  # never lost contact
+    assert abs(log.plate_force[c].mean() - log.f_d[c].mean()) < 0.3 * log.f_d[c].mean()
+
+
+def test_vibrate_switches_module_on_at_target(plans):
+    from massage_opt.analysis.features import spectrum
+
+    log = _run(plans, "vibrate", cycles=1)
+    on = [e for e in log.events if e["cause"] == "vibration_on"]
+    assert on, "vibration module never switched on"
+    assert on[0]["values"]["force"] >= 0.9 * on[0]["values"]["f_d"]
+    vib = log.vibration
+    assert vib.sum() > 100
+    spec = spectrum(log.plate_force[vib] - log.plate_force[vib].mean(), log.rate)
+    assert spec.peak == pytest.approx(7.49, rel=0.05)
+
+
+def test_beat_runs_in_position_mode_with_strike_correction(plans):
+    log = _run(plans, "beat", cycles=3)
+    strikes = log.meta["beat_strikes"]
+    assert len(strikes) >= 2
+    assert np.all(log.phi == 0.0)  # position mode: no admittance
+    peaks = [s["measured_peak"] for s in strikes]
+    assert min(peaks) > 0.5 * strikes[0]["desired_peak"]  # the fist reaches the body
+    assert log.plate_force.max() < plans[1].regions["lumbar"].max_force
+
+
+class _Tense:
+    """The patient tenses: every region 2x stiffer from ``at`` [s]."""
+
+    def __init__(self, at):
+        self.at = at
+
+    def apply(self, world, t):
+        if t >= self.at:
+            for region in world.scene.regions:
+                world.set_region_stiffness(region, 2.0)
+
+
+def test_stiffness_step_mid_press_bounded_and_recovers(plans):
+    log = _run(plans, "press", cycles=1, duration=4.5, faults=[_Tense(2.5)])
+    after = log.t >= 2.5
+    m = after & _contact(log)
+    assert log.plate_force[m].max() < 2.5 * log.f_d[m].max()  # k doubles at a fixed depth: 2x
+    late = m & (log.t > 3.5)
+    assert np.abs(log.plate_force[late] - log.f_d[late]).max() < 0.1 * log.f_d[late].mean() + 1.0
+
+
+# ---------------------------------------------------------------------------- reproduce
+
+
+def test_tiny_reproduce_writes_valid_report(tmp_path, plans):
+    from massage_opt.reproduce import reproduce
+
+    robot, scene, _ = plans
+    lines = []
+    result = reproduce(
+        tmp_path,
+        quick=True,
+        techniques=("press",),
+        robot=robot,
+        scene=scene,
+        progress=lines.append,
+        plots=False,
+    )
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["synthetic"] is True and report["total"] == 7
+    cells = report["techniques"]["press"]["expert"]["cells"]
+    assert len(cells) == 7 and all(isinstance(c["passed"], bool) for c in cells)
+    assert all(
+        c["feature"] in report["techniques"]["press"]["reasons"] for c in cells if not c["passed"]
+    )
+    track = report["techniques"]["press"]["tracking"]["plate"]
+    assert math.isfinite(track["rms"]) and track["rms"] >= 0
+    assert (tmp_path / "press_run.csv").exists() and (tmp_path / "table.txt").exists()
+    assert "paper robot" in result.evaluation.table() and any("simulating" in s for s in lines)
+    assert report["paper_score"] == result.evaluation.paper_score
