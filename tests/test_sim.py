@@ -284,3 +284,47 @@ def test_tiny_reproduce_writes_valid_report(tmp_path, plans):
     assert (tmp_path / "press_run.csv").exists() and (tmp_path / "table.txt").exists()
     assert "paper robot" in result.evaluation.table() and any("simulating" in s for s in lines)
     assert report["paper_score"] == result.evaluation.paper_score
+
+
+class _Stiffness:
+    """Every region ``factor`` x its default stiffness from the start (a patient the
+    controller was not tuned for)."""
+
+    def __init__(self, factor):
+        self.factor = factor
+        self.done = False
+
+    def apply(self, world, t):
+        if not self.done:
+            for region in world.scene.regions:
+                world.set_region_stiffness(region, self.factor)
+            self.done = True
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.0, 2.0])
+def test_admittance_converges_to_constant_force_on_untuned_tissue(plans, factor):
+    """A hold at a constant 25 N on 0.5x, 1x and 2x the default tissue: within 1 N after
+    1.6 s of contact (measured 1.39 / 1.02 / 0.62 s), RMS < 0.6 N after that, and the peak
+    stays well below the region's ISO/TS 15066 limit."""
+    from massage_opt.timing import retime
+
+    robot, scene, p = plans
+    cycle = retime(p["vibrate"], robot.limits, method="ruckig")  # approach and hold
+    target = 25.0
+    hold = dataclasses.replace(
+        cycle,
+        f_d=np.where(cycle.f_d > 0, target, 0.0),
+        meta={**cycle.meta, "technique": "press"},  # a plain hold: vibration module off
+    )
+    from massage_opt.sim.run import simulate
+
+    log = simulate(hold, robot=robot, scene=scene, cycles=1, faults=[_Stiffness(factor)])
+    contact = log.mask("technique") & (log.f_d > 0)
+    t_contact = log.t[contact][0]
+    settled = contact & (log.t > t_contact + 1.6)
+    assert settled.sum() > 50
+    err = log.plate_force[settled] - target
+    assert np.abs(err).max() < 1.0
+    assert np.sqrt(np.mean(err**2)) < 0.6
+    region = scene.regions[log.meta.get("region", "lumbar")]
+    assert log.plate_force.max() < min(1.5 * target, region.max_force)
