@@ -30,6 +30,12 @@ from .body import (
     Tissue,
     default_scene,
 )
+from .control import (
+    AdaptiveAdmittance,
+    BeatCorrection,
+    CycleLearning,
+    OffsetIK,
+)
 from .errors import (
     ConfigurationError,
     FileFormatError,
@@ -46,6 +52,12 @@ from .errors import (
     UnknownName,
     UnknownTechnique,
     UnreachablePose,
+)
+from .evaluate import (
+    Evaluation,
+    TrackingError,
+    evaluate,
+    evaluate_run,
 )
 from .kinematics import (
     CasadiKinematics,
@@ -87,10 +99,22 @@ from .reference import (
     PAPER_ROBOT,
     FeatureRow,
 )
+from .reproduce import (
+    ReproduceResult,
+    reproduce,
+)
 from .robot import (
     KNOWN_ARMS,
     Robot,
     load_robot,
+)
+from .sim import (
+    ForcePlate,
+    RunLog,
+    TissueLayer,
+    World,
+    WristSensor,
+    simulate,
 )
 from .techniques import (
     TECHNIQUES,
@@ -126,19 +150,24 @@ from .timing import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "AdaptiveAdmittance",
+    "BeatCorrection",
     "BeatProfile",
     "CasadiKinematics",
     "Cell",
     "Comparison",
     "ConfigurationError",
+    "CycleLearning",
     "DEFAULT_RULE",
     "EXPERT",
+    "Evaluation",
     "FEATURE_NAMES",
     "FeatureRow",
     "FeatureWarning",
     "Features",
     "FileFormatError",
     "ForceLimitExceeded",
+    "ForcePlate",
     "ForceProfile",
     "IKResult",
     "InfeasibleTechnique",
@@ -151,6 +180,7 @@ __all__ = [
     "MassageOptError",
     "OCP",
     "OCPSolution",
+    "OffsetIK",
     "OnlineFilter",
     "PAPER_ROBOT",
     "Plan",
@@ -161,7 +191,9 @@ __all__ = [
     "PushProfile",
     "Recording",
     "Region",
+    "ReproduceResult",
     "Robot",
+    "RunLog",
     "SERVO_PERIOD",
     "SafetyViolation",
     "Scene",
@@ -172,8 +204,10 @@ __all__ = [
     "Target",
     "TechniqueFit",
     "Tissue",
+    "TissueLayer",
     "ToleranceRule",
     "ToolSpeedLimit",
+    "TrackingError",
     "Trajectory",
     "TrajectoryCheck",
     "TwinCheck",
@@ -183,12 +217,16 @@ __all__ = [
     "UnreachablePose",
     "VibrateProfile",
     "Violation",
+    "World",
+    "WristSensor",
     "__version__",
     "build_ocp",
     "check_twin",
     "compare",
     "concatenate",
     "default_scene",
+    "evaluate",
+    "evaluate_run",
     "features",
     "fit_profile",
     "fit_technique",
@@ -206,9 +244,11 @@ __all__ = [
     "plan",
     "plot_recordings",
     "point_to_point",
+    "reproduce",
     "retime",
     "save_recording",
     "session",
+    "simulate",
     "solve_ik",
     "solve_ocp",
     "spectrum",
