@@ -43,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
         from ..errors import UnknownTechnique
 
         raise UnknownTechnique(args.technique, TECHNIQUES)
+    if args.cycles is not None and args.cycles < 1:
+        raise InvalidInput("--cycles", args.cycles, "a whole number of cycles >= 1")
     problem = load_problem(args.problem or args.technique)
     if problem.technique != args.technique:
         raise InvalidInput(
@@ -69,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
         robot = load_robot()
         cycle = retime(result, robot.limits, method="ruckig", period=0.008)
-        n = args.cycles or problem.timing.cycles
+        n = problem.timing.cycles if args.cycles is None else args.cycles
         traj = session(robot.q_home, cycle, n, robot.limits)
         if out.suffix.lower() == ".csv":
             traj.to_csv(out)
