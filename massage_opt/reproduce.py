@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import write_text_atomic
 from .errors import InvalidInput, UnknownTechnique
 
 log = logging.getLogger(__name__)
@@ -63,21 +63,6 @@ class ReproduceResult:
     files: dict[str, Path] = field(default_factory=dict)
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     out: Path = Path(DEFAULT_OUT)
-
-
-def _atomic_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def _plot(logs: dict[str, Any], evaluation: Any, out: Path) -> dict[str, Path]:
@@ -204,7 +189,7 @@ def reproduce(
         say("writing figures")
         files.update(_plot(logs, evaluation, out))
     table = evaluation.table()
-    files["table"] = _atomic_text(out / "table.txt", table + "\n")
+    files["table"] = write_text_atomic(out / "table.txt", table + "\n")
     report = {
         "format": "massage_opt.reproduce",
         "version": 1,
@@ -228,7 +213,7 @@ def reproduce(
         "timings": timings,
         "files": {k: v.name for k, v in files.items()},
     }
-    files["report"] = _atomic_text(
+    files["report"] = write_text_atomic(
         out / "report.json", json.dumps(_clean(report), indent=2) + "\n"
     )
     say(f"wrote {out / 'report.json'}")

@@ -30,7 +30,6 @@ import io
 import logging
 import math
 import os
-import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -41,6 +40,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._io import write_text_atomic
 from ..control.admittance import AdaptiveAdmittance
 from ..control.correction import BeatCorrection, CycleLearning
 from ..control.diffik import OffsetIK
@@ -163,22 +163,7 @@ class RunLog:
                     self.phase[k],
                 ]
             )
-        return _atomic_write(Path(path), buf.getvalue())
-
-
-def _atomic_write(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+        return write_text_atomic(Path(path), buf.getvalue())
 
 
 # ------------------------------------------------------------------------ preparing the run

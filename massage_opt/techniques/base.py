@@ -130,4 +130,22 @@ def check_params(profile: Any, **conditions: tuple[bool, str]) -> None:
             raise InvalidInput(name, getattr(profile, name, None), expected)
 
 
-__all__ = ["ForceProfile", "check_params", "rise"]
+class RateProfile(ForceProfile):
+    """A profile with one cycle per period at its field ``rate`` [Hz] (beat, push)."""
+
+    rate: float
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+    @property
+    def frequency(self) -> float:
+        return self.rate
+
+    @classmethod
+    def period_params(cls, frequency: float) -> dict[str, float]:
+        return {"rate": float(frequency)}
+
+
+__all__ = ["ForceProfile", "RateProfile", "check_params", "rise"]

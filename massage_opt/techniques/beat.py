@@ -30,11 +30,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import ForceProfile, check_params, rise
+from .base import RateProfile, check_params, rise
 
 
 @dataclass(frozen=True)
-class BeatProfile(ForceProfile):
+class BeatProfile(RateProfile):
     """Strike train of the beat technique.
 
     Attributes:
@@ -78,18 +78,6 @@ class BeatProfile(ForceProfile):
                 "a ramp > 0 [s] with gap + 2 ramp shorter than the strike period",
             ),
         )
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate
-
-    @property
-    def frequency(self) -> float:
-        return self.rate
-
-    @classmethod
-    def period_params(cls, frequency: float) -> dict[str, float]:
-        return {"rate": float(frequency)}
 
     def _force(self, u: np.ndarray) -> np.ndarray:
         c = u - self.gap

@@ -26,11 +26,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import ForceProfile, check_params, rise
+from .base import RateProfile, check_params, rise
 
 
 @dataclass(frozen=True)
-class PushProfile(ForceProfile):
+class PushProfile(RateProfile):
     """Reciprocating push stroke.
 
     Attributes:
@@ -76,18 +76,6 @@ class PushProfile(ForceProfile):
                 "a ramp > 0 [s] shorter than half the stroke period",
             ),
         )
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate
-
-    @property
-    def frequency(self) -> float:
-        return self.rate
-
-    @classmethod
-    def period_params(cls, frequency: float) -> dict[str, float]:
-        return {"rate": float(frequency)}
 
     def _force(self, u: np.ndarray) -> np.ndarray:
         w = rise(u / self.ramp) * rise((self.period - u) / self.ramp)
