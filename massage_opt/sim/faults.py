@@ -1,0 +1,297 @@
+"""Fault injection for simulated runs: the patient, the sensor or the plan misbehaves.
+
+Each fault is a small object with ``apply(world, t)``, which :func:`massage_opt.sim.run.
+simulate` calls once per control period (before the watchdog's check). A fault switches on
+at ``at`` [s] and, when it has a ``duration`` [s], off again after it. It acts only through
+the World's own controls, so the same faults can drive any World:
+
+* ``world.set_region_stiffness(region, factor)`` -- :class:`StiffnessStep`
+* ``world.shift_body(offset)`` (absolute offset [m]) -- :class:`BodyShift`
+* ``world.remove_contact()`` -- :class:`ContactLost`
+* ``world.wrist.dropout(on)`` / ``.noise_scale`` / ``.freeze(on)`` -- :class:`SensorDropout`,
+  :class:`SensorNoise`, :class:`FrozenSensor`
+* ``world.f_d_override`` (a float [N] or None, read by the simulation loop in place of the
+  planned desired force) -- :class:`DesiredForceSpike`
+
+Expected outcomes (tests/test_faults.py): the contact force stays within the region's
+limit, a protective stop follows within a stated number of control periods where the
+fault is dangerous, no NaN reaches a command, and the run log holds the event.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .._validate import finite_array, positive
+from ..errors import InvalidInput, UnknownName
+
+
+@dataclass
+class Fault:
+    """Base class: a fault active from ``at`` for ``duration`` (None: to the end).
+
+    Attributes:
+        at: Onset [s] (simulation time).
+        duration: How long it lasts [s], or None.
+        started: Whether the onset has been applied.
+        ended: Whether it has been switched off.
+    """
+
+    at: float
+    duration: float | None = None
+    started: bool = field(default=False, init=False)
+    ended: bool = field(default=False, init=False)
+
+    name: ClassVar[str] = "fault"
+
+    def __post_init__(self) -> None:
+        self.at = positive("at", self.at, allow_zero=True)
+        if self.duration is not None:
+            self.duration = positive("duration", self.duration)
+
+    @property
+    def end(self) -> float:
+        """Time the fault stops [s] (inf if it lasts)."""
+        return math.inf if self.duration is None else self.at + self.duration
+
+    def active(self, t: float) -> bool:
+        """Whether the fault is on at ``t`` [s]."""
+        return self.at <= t < self.end
+
+    def apply(self, world: Any, t: float) -> None:
+        """Switch the fault on or off as ``t`` [s] passes its onset and end."""
+        if not self.started and t >= self.at:
+            self.started = True
+            self.on(world, t)
+        if self.started and not self.ended and t >= self.end:
+            self.ended = True
+            self.off(world, t)
+        elif self.started and not self.ended:
+            self.during(world, t)
+
+    # Subclasses override these.
+    def on(self, world: Any, t: float) -> None:
+        """Called once at the onset."""
+
+    def during(self, world: Any, t: float) -> None:
+        """Called each period while active (after ``on``)."""
+
+    def off(self, world: Any, t: float) -> None:
+        """Called once at the end."""
+
+
+def _sensor(world: Any, name: str) -> Any:
+    try:
+        return getattr(world, name)
+    except AttributeError:
+        raise UnknownName("sensor", name, ("plate", "wrist")) from None
+
+
+@dataclass
+class StiffnessStep(Fault):
+    """The patient tenses: tissue stiffness k times ``factor`` in one step.
+
+    Attributes:
+        factor: Stiffness factor [-] (> 0; 3 = three times stiffer).
+        region: Region name, or None for every region of the scene.
+    """
+
+    factor: float = 3.0
+    region: str | None = None
+    name: ClassVar[str] = "stiffness_step"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.factor = positive("factor", self.factor)
+
+    def _regions(self, world: Any) -> list[str]:
+        regions = list(world.scene.regions)
+        if self.region is None:
+            return regions
+        if self.region not in regions:
+            raise UnknownName("region", self.region, regions)
+        return [self.region]
+
+    def on(self, world: Any, t: float) -> None:
+        for r in self._regions(world):
+            world.set_region_stiffness(r, self.factor)
+
+    def off(self, world: Any, t: float) -> None:
+        for r in self._regions(world):
+            world.set_region_stiffness(r, 1.0)
+
+
+@dataclass
+class BodyShift(Fault):
+    """The patient moves: the body slides by ``offset`` over ``ramp`` seconds, and stays.
+
+    Attributes:
+        offset: Displacement (3,) [m] in world (default 2 cm across the body, +y).
+        ramp: Time the move takes [s] (0: a jump).
+    """
+
+    offset: Any = (0.0, 0.02, 0.0)
+    ramp: float = 0.1
+    name: ClassVar[str] = "body_shift"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.offset = finite_array("offset", self.offset, (3,)).copy()
+        self.ramp = positive("ramp", self.ramp, allow_zero=True)
+        self._base: np.ndarray | None = None
+
+    def _move(self, world: Any, t: float) -> None:
+        s = 1.0 if self.ramp == 0 else min(max((t - self.at) / self.ramp, 0.0), 1.0)
+        world.shift_body(self._base + s * self.offset)
+
+    def on(self, world: Any, t: float) -> None:
+        self._base = np.asarray(getattr(world, "body_offset", np.zeros(3)), dtype=float)
+        self._move(world, t)
+
+    def during(self, world: Any, t: float) -> None:
+        if t <= self.at + self.ramp + 1e-12:
+            self._move(world, t)
+
+    def off(self, world: Any, t: float) -> None:
+        world.shift_body(self._base)  # the patient goes back where it was
+
+
+@dataclass
+class SensorDropout(Fault):
+    """The force sensor stops delivering samples (the last one is held).
+
+    Attributes:
+        sensor: ``"wrist"`` (FT 300-S) or ``"plate"``.
+    """
+
+    duration: float | None = 0.2
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_dropout"
+
+    def on(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).dropout(True)
+
+    def off(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).dropout(False)
+
+
+@dataclass
+class SensorNoise(Fault):
+    """The sensor's noise grows ``factor`` times (a loose cable, electrical noise).
+
+    Attributes:
+        factor: Noise multiplier [-] (> 0).
+        sensor: ``"wrist"`` or ``"plate"``.
+    """
+
+    factor: float = 10.0
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_noise"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.factor = positive("factor", self.factor)
+
+    def on(self, world: Any, t: float) -> None:
+        self._previous = float(_sensor(world, self.sensor).noise_scale)
+        _sensor(world, self.sensor).noise_scale = self.factor * self._previous
+
+    def off(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).noise_scale = self._previous
+
+
+@dataclass
+class FrozenSensor(Fault):
+    """The sensor's value sticks bit-for-bit while its stamps keep coming (a hung driver).
+
+    Attributes:
+        sensor: ``"wrist"`` or ``"plate"``.
+    """
+
+    sensor: str = "wrist"
+    name: ClassVar[str] = "frozen_sensor"
+
+    def on(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).freeze(True)
+
+    def off(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).freeze(False)
+
+
+@dataclass
+class DesiredForceSpike(Fault):
+    """The desired force jumps to ``force`` [N] (a corrupted plan or a bad parameter).
+
+    Sets ``world.f_d_override``; the simulation loop uses it in place of the planned f_d.
+
+    Attributes:
+        force: Desired force during the spike [N] (default beyond every ISO region limit).
+    """
+
+    duration: float | None = 0.1
+    force: float = 250.0
+    name: ClassVar[str] = "desired_force_spike"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.force = positive("force", self.force)
+
+    def on(self, world: Any, t: float) -> None:
+        world.f_d_override = self.force
+
+    def off(self, world: Any, t: float) -> None:
+        world.f_d_override = None
+
+
+@dataclass
+class ContactLost(Fault):
+    """The patient leaves (the body drops away from the tool)."""
+
+    name: ClassVar[str] = "contact_lost"
+
+    def on(self, world: Any, t: float) -> None:
+        world.remove_contact()
+
+
+FAULTS: dict[str, type[Fault]] = {
+    cls.name: cls
+    for cls in (
+        BodyShift,
+        ContactLost,
+        DesiredForceSpike,
+        FrozenSensor,
+        SensorDropout,
+        SensorNoise,
+        StiffnessStep,
+    )
+}
+
+
+def make_fault(name: str, at: float, **params: Any) -> Fault:
+    """A fault by name (one of :data:`FAULTS`) with onset ``at`` [s] and its parameters."""
+    try:
+        cls = FAULTS[name]
+    except KeyError:
+        raise UnknownName("fault", name, FAULTS) from None
+    try:
+        return cls(at, **params)
+    except TypeError as exc:  # an unknown parameter name
+        raise InvalidInput(f"{name} parameters", sorted(params), str(exc)) from None
+
+
+__all__ = [
+    "FAULTS",
+    "BodyShift",
+    "ContactLost",
+    "DesiredForceSpike",
+    "Fault",
+    "FrozenSensor",
+    "SensorDropout",
+    "SensorNoise",
+    "StiffnessStep",
+    "make_fault",
+]

@@ -1,0 +1,195 @@
+"""Fault injection in simulation: each fault with its expected outcome.
+
+For every fault: the exact tissue force (``true_force``) and the force plate stay below the
+region's ISO/TS 15066 limit, and the margin is asserted; where the fault is dangerous the
+watchdog trips and the protective stop takes over within a stated number of control
+periods of the onset; no NaN reaches a command; the run log holds the event. Each run is a
+few simulated seconds of a planned press (or push) on the lumbar region (synthetic patient,
+PyBullet).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from massage_opt.control.safety import SafetyLimits, Watchdog
+from massage_opt.sim.faults import (
+    BodyShift,
+    ContactLost,
+    DesiredForceSpike,
+    FrozenSensor,
+    SensorDropout,
+    SensorNoise,
+    StiffnessStep,
+)
+
+simulate_mod = pytest.importorskip("massage_opt.sim.run")
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+PERIOD = 0.008
+# Press: approach ends ~0.77 s, f_d ramps to its 42.6 N peak by ~1.6 s and holds it 3 s.
+PRESS_FAULT_AT = 1.8  # [s] mid-press, at the held peak
+PRESS_RUN = 2.3  # [s] simulated
+# Push: the stroke is under way ~1.5 s after the approach.
+PUSH_FAULT_AT = 2.0
+PUSH_RUN = 2.7
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from massage_opt.body import default_scene
+    from massage_opt.planner import plan
+    from massage_opt.robot import load_robot
+
+    robot = load_robot("zu7")
+    scene = default_scene(robot)
+    plans = {name: plan(name, robot, scene, accept_nearest=True) for name in ("press", "push")}
+    trajs = {
+        name: simulate_mod.prepare_trajectory(p, robot, cycles=1) for name, p in plans.items()
+    }
+    return robot, scene, SafetyLimits.from_scene(scene), trajs
+
+
+def run(setup, technique, faults, duration):
+    robot, scene, limits, trajs = setup
+    traj = trajs[technique]
+    watchdog = Watchdog(
+        limits, robot.limits, traj.period, region=traj.meta["region"], tool=traj.meta["tool"]
+    )
+    log = simulate_mod.simulate(
+        traj, robot=robot, scene=scene, duration=duration, faults=faults, watchdog=watchdog
+    )
+    return log, watchdog
+
+
+def outcome(setup, log, fault_at):
+    """Peak force after the onset, its margin to the limit of the region under the tool,
+    and the control periods from the onset to the first trip."""
+    robot, scene, limits, trajs = setup
+    tool = log.meta["tool"]
+    after = log.t >= fault_at
+    force = np.maximum(log.true_force, log.plate_force)
+    margins = []
+    for k in np.flatnonzero(after):
+        x, y = log.tool_pose[k, :2]
+        try:
+            region = scene.region_at(x, y).name
+        except Exception:  # tool over no region (lifted away): the strictest limit
+            region = min(limits.regions, key=lambda r: limits.force_limit(r, tool))
+        margins.append(limits.force_limit(region, tool) - force[k])
+    k_min = int(np.argmin(margins))
+    safety = [e for e in log.events if e.get("kind") == "safety"]
+    periods = None
+    if safety:
+        periods = int(round((safety[0]["t"] - fault_at) / PERIOD))
+    unload = None  # periods from the trip until the tissue force is below 1 N
+    if safety:
+        k_trip = int(np.searchsorted(log.t, safety[0]["t"] - 1e-9))
+        free = np.flatnonzero(log.true_force[k_trip:] < 1.0)
+        unload = int(free[0]) if free.size else None
+    out = {
+        "periods_to_unload": unload,
+        "peak_force": float(np.max(force[after])),
+        "peak_before": float(np.max(force[~after])),
+        "margin": float(margins[k_min]),
+        "first_event": safety[0]["cause"] if safety else None,
+        "event_values": safety[0]["values"] if safety else None,
+        "periods_to_stop": periods,
+        "stop_rows": int(np.count_nonzero(log.phase == "protective_stop")),
+    }
+    print(f"\n{log.meta.get('technique')}: {out}")
+    return out
+
+
+def common_checks(log, out, min_margin):
+    assert np.all(np.isfinite(log.q_command)), "a non-finite command was sent"
+    assert out["margin"] >= min_margin, out
+    if out["first_event"] is not None:
+        # the stop took over from the period of the trip to the end of the run
+        k = np.flatnonzero(log.phase == "protective_stop")
+        assert k.size and np.all(np.diff(k) == 1) and k[-1] == len(log.t) - 1
+
+
+def test_no_fault_no_event(setup):
+    log, watchdog = run(setup, "press", [], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    assert watchdog.events == [] and out["first_event"] is None, log.events
+    common_checks(log, out, min_margin=150.0)  # 42.6 N of 210 N
+
+
+def test_stiffness_times_three_mid_press(setup):
+    log, watchdog = run(setup, "press", [StiffnessStep(PRESS_FAULT_AT, factor=3.0)], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=40.0)
+    if out["first_event"] is not None:  # the jump tripped the rate check
+        assert out["first_event"] in ("force_rate", "force_limit")
+        assert 0 <= out["periods_to_stop"] <= 3
+    else:  # or the admittance absorbed it: back on f_d by the end
+        tail = log.t > log.t[-1] - 0.3
+        assert np.max(np.abs(log.true_force[tail] - log.f_d[tail])) < 5.0
+
+
+def test_body_shift_two_cm_across_during_push(setup):
+    shift = BodyShift(PUSH_FAULT_AT, offset=(0.0, 0.02, 0.0), ramp=0.1)
+    log, watchdog = run(setup, "push", [shift], PUSH_RUN)
+    out = outcome(setup, log, PUSH_FAULT_AT)
+    common_checks(log, out, min_margin=60.0)
+    if out["first_event"] is not None:
+        assert out["periods_to_stop"] >= 0  # never before the shift
+
+
+def test_body_shift_two_cm_up_into_the_tool_during_push(setup):
+    # the patient arches 2 cm towards the tool in 0.1 s (0.2 m/s): the worst direction
+    shift = BodyShift(PUSH_FAULT_AT, offset=(0.0, 0.0, 0.02), ramp=0.1)
+    log, watchdog = run(setup, "push", [shift], PUSH_RUN)
+    out = outcome(setup, log, PUSH_FAULT_AT)
+    common_checks(log, out, min_margin=10.0)
+    assert out["first_event"] in ("force_rate", "force_limit")
+    assert 0 <= out["periods_to_stop"] <= 13  # within the 0.1 s ramp
+
+
+def test_sensor_dropout_stops_within_the_timeout(setup):
+    log, watchdog = run(setup, "press", [SensorDropout(PRESS_FAULT_AT, 0.2)], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=100.0)
+    assert out["first_event"] == "sensor_timeout"
+    # 0.1 s timeout + the age of the last sample (<= one 10 ms sample period)
+    assert 0 < out["periods_to_stop"] <= math.ceil(0.11 / PERIOD) + 1
+
+
+def test_sensor_noise_times_ten_keeps_running(setup):
+    log, watchdog = run(setup, "press", [SensorNoise(PRESS_FAULT_AT, factor=10.0)], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=100.0)
+    assert out["first_event"] is None, log.events  # 1 N of noise is not a fault
+
+
+def test_frozen_sensor_stops(setup):
+    log, watchdog = run(setup, "press", [FrozenSensor(PRESS_FAULT_AT)], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=100.0)
+    assert out["first_event"] == "sensor_frozen"
+    assert 0 < out["periods_to_stop"] <= math.ceil(0.2 / PERIOD) + 3
+
+
+def test_desired_force_spike_is_stopped_before_it_acts(setup):
+    spike = DesiredForceSpike(PRESS_FAULT_AT, duration=0.1, force=250.0)
+    log, watchdog = run(setup, "press", [spike], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=150.0)  # the force never followed the spike
+    assert out["first_event"] == "desired_force" and out["periods_to_stop"] == 0
+    assert watchdog.first_trip.values["f_d"] == 250.0
+
+
+def test_contact_lost_stops(setup):
+    log, watchdog = run(setup, "press", [ContactLost(PRESS_FAULT_AT)], PRESS_RUN)
+    out = outcome(setup, log, PRESS_FAULT_AT)
+    common_checks(log, out, min_margin=150.0)
+    assert out["first_event"] == "contact_lost"
+    assert 0 < out["periods_to_stop"] <= math.ceil(0.1 / PERIOD) + 3
+    # the tool went back up: the last commanded pose is above the one at the trip
+    k = np.flatnonzero(log.phase == "protective_stop")[0]
+    assert log.tool_pose[-1, 2] > log.tool_pose[k, 2] + 0.02
