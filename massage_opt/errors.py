@@ -162,15 +162,19 @@ class SafetyViolation(MassageOptError):
     """A plan or a command would exceed a safety limit (force, pressure, speed)."""
 
 
-class ForceLimitExceeded(SafetyViolation, ValueError):
-    """A plan asks for more contact force than a body region allows (ISO/TS 15066 Annex A).
+class RegionLimitExceeded(SafetyViolation, ValueError):
+    """A plan asks a body region for more than its safety limit allows.
 
     Attributes:
-        region: Body region name.
-        limit: The force the region allows for this tool [N] (after margins and patient limit).
-        requested: The force requested [N].
+        region: Body region name (under the tool).
+        limit: The limit there (after margins and the patient's limit).
+        requested: The peak value the plan asks for.
         where: Optional location (sample index, time).
     """
+
+    quantity = "value"
+    unit = ""
+    hint = ""
 
     def __init__(self, region: str, limit: float, requested: float, where: str = "") -> None:
         self.region = region
@@ -179,31 +183,23 @@ class ForceLimitExceeded(SafetyViolation, ValueError):
         self.where = where
         at = f" at {where}" if where else ""
         super().__init__(
-            f"desired force {requested:.4g} N on region {region!r} exceeds its safety limit "
-            f"{limit:.4g} N{at}; lower the force or pick a region/tool that allows it"
+            f"{self.quantity} {requested:.4g} {self.unit} on region {region!r} exceeds its "
+            f"safety limit {limit:.4g} {self.unit}{at}; {self.hint}"
         )
 
 
-class SpeedLimitExceeded(SafetyViolation, ValueError):
-    """A plan moves the tool faster near the body than the safety limits allow.
+class ForceLimitExceeded(RegionLimitExceeded):
+    """Desired contact force beyond a region's limit (ISO/TS 15066 Annex A) [N]."""
 
-    Attributes:
-        region: Body region name under the tool.
-        limit: The speed allowed there [m/s].
-        requested: The tool speed the plan asks for [m/s].
-        where: Optional location (sample index, time).
-    """
+    quantity, unit = "desired force", "N"
+    hint = "lower the force or pick a region/tool that allows it"
 
-    def __init__(self, region: str, limit: float, requested: float, where: str = "") -> None:
-        self.region = region
-        self.limit = limit
-        self.requested = requested
-        self.where = where
-        at = f" at {where}" if where else ""
-        super().__init__(
-            f"tool speed {requested:.4g} m/s near region {region!r} exceeds its safety limit "
-            f"{limit:.4g} m/s{at}; slow the motion (longer duration) or raise the clearance"
-        )
+
+class SpeedLimitExceeded(RegionLimitExceeded):
+    """Tool speed near the body beyond the safety limit [m/s]."""
+
+    quantity, unit = "tool speed", "m/s"
+    hint = "slow the motion (longer duration) or raise the clearance"
 
 
 class ProblemError(FileFormatError):
@@ -234,6 +230,7 @@ __all__ = [
     "LimitViolation",
     "MassageOptError",
     "ProblemError",
+    "RegionLimitExceeded",
     "SafetyViolation",
     "SolverFailure",
     "SpeedLimitExceeded",
