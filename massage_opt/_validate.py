@@ -19,7 +19,7 @@ def finite_array(name: str, value: Any, shape: tuple[int | None, ...] | None = N
         raise InvalidInput(name, value, "an array of numbers") from exc
     if shape is not None:
         ok = arr.ndim == len(shape) and all(
-            want is None or want == got for want, got in zip(shape, arr.shape)
+            want is None or want == got for want, got in zip(shape, arr.shape, strict=True)
         )
         if not ok:
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
@@ -38,5 +38,7 @@ def positive(name: str, value: Any, allow_zero: bool = False) -> float:
     except (TypeError, ValueError) as exc:
         raise InvalidInput(name, value, "a number") from exc
     if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        raise InvalidInput(name, value, "a finite number >= 0" if allow_zero else "a finite number > 0")
+        raise InvalidInput(
+            name, value, "a finite number >= 0" if allow_zero else "a finite number > 0"
+        )
     return x

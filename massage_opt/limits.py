@@ -53,7 +53,9 @@ class JointLimits:
         """Number of joints."""
         return len(self.lower)
 
-    def scaled(self, velocity: float = 1.0, acceleration: float = 1.0, jerk: float = 1.0) -> JointLimits:
+    def scaled(
+        self, velocity: float = 1.0, acceleration: float = 1.0, jerk: float = 1.0
+    ) -> JointLimits:
         """Return a copy with the derivative limits multiplied by the given factors (each > 0)."""
         for name, k in (("velocity", velocity), ("acceleration", acceleration), ("jerk", jerk)):
             if not k > 0:
