@@ -5,13 +5,17 @@ compare, for the four techniques, and write the results.
 (:func:`massage_opt.planner.plan`; a request the arm cannot meet -- the beat at the expert's
 rate -- is planned at the nearest feasible rate and the report says so), retimes it at the
 8 ms control period on its own timing (Ruckig), runs a session of enough cycles in PyBullet
-under the adaptive admittance (:func:`massage_opt.sim.run.simulate`) and evaluates the force
-against the expert and the paper's robot (:mod:`massage_opt.evaluate`).
+under the adaptive admittance (:func:`massage_opt.sim.run.simulate`) with the safety
+watchdog on (:func:`massage_opt.control.safety.default_watchdog`: the scene's ISO/TS 15066
+limits, the region under the tool) and evaluates the force against the expert and the
+paper's robot (:mod:`massage_opt.evaluate`).
 
 Written to ``out`` (each file atomically, ``report.json`` last):
 
 * ``report.json`` -- per technique the features (plate, wrist, f_d), the per-cell pass/fail
-  against Table I with reasons, the tracking errors, the plan and run diagnostics;
+  against Table I with reasons, the tracking errors, the plan and run diagnostics and the
+  safety events (``safety_events``: ``t`` [s], ``cause``, ``values``), and
+  ``safety_events_total``;
 * ``table.txt`` -- the Table II analog (expert | paper robot | ours);
 * ``fig7.png`` -- force curve and spectrum per technique (the layout of the paper's Fig. 7);
   ``<technique>_force.png`` one per technique;
@@ -55,6 +59,9 @@ class ReproduceResult:
         files: Files written, by role.
         timings: Wall time per stage and technique [s].
         out: Output directory.
+        safety_events: Safety events by technique (dicts ``t`` [s], ``cause``, ``values``;
+            empty lists when the watchdog was off).
+        watchdog: Whether the runs had the safety watchdog.
     """
 
     evaluation: Any
@@ -63,6 +70,13 @@ class ReproduceResult:
     files: dict[str, Path] = field(default_factory=dict)
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     out: Path = Path(DEFAULT_OUT)
+    safety_events: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    watchdog: bool = True
+
+    @property
+    def safety_events_total(self) -> int:
+        """Number of safety events over all techniques."""
+        return sum(len(v) for v in self.safety_events.values())
 
 
 def _plot(logs: dict[str, Any], evaluation: Any, out: Path) -> dict[str, Path]:
@@ -112,6 +126,7 @@ def reproduce(
     scene: Any = None,
     progress: Callable[[str], None] | None = None,
     plots: bool = True,
+    watchdog: bool = True,
 ) -> ReproduceResult:
     """Run the whole pipeline for ``techniques`` and write the results to ``out``.
 
@@ -122,8 +137,12 @@ def reproduce(
         robot: Robot (default the Zu7); scene: scene (default :func:`default_scene`).
         progress: Called with one line of text per step (the CLI prints them).
         plots: Write the figures.
+        watchdog: Run each technique under the safety watchdog
+            (:func:`~massage_opt.control.safety.default_watchdog`); a trip stops that run
+            (protective stop) and is reported.
     """
     from .body import default_scene
+    from .control.safety import default_watchdog
     from .evaluate import evaluate
     from .planner import plan
     from .problem import load_problem
@@ -143,6 +162,7 @@ def reproduce(
     logs: dict[str, Any] = {}
     plans: dict[str, Any] = {}
     timings: dict[str, dict[str, float]] = {}
+    safety: dict[str, list[dict[str, Any]]] = {}
     for name in techniques:
         times: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -170,7 +190,13 @@ def reproduce(
 
         t2 = time.perf_counter()
         run = simulate(
-            cycle, robot=robot, scene=scene, cycles=cycles, min_time=min_time, progress=report
+            cycle,
+            robot=robot,
+            scene=scene,
+            cycles=cycles,
+            min_time=min_time,
+            progress=report,
+            watchdog=default_watchdog(robot, scene, cycle) if watchdog else None,
         )
         times["simulate"] = time.perf_counter() - t2
         run.meta.setdefault("used", used)
@@ -181,6 +207,17 @@ def reproduce(
             f"[{name}] simulated {run.meta['simulated_time']:.1f} s in {times['simulate']:.1f} s "
             f"({run.meta['real_time_factor']:.2f}x real time)"
         )
+        safety[name] = [
+            {"t": float(e["t"]), "cause": e["cause"], "values": e["values"]}
+            for e in run.events
+            if e.get("kind") == "safety"
+        ]
+        if watchdog:
+            say(f"[{name}] safety events: {len(safety[name])}")
+            for e in safety[name]:
+                say(f"[{name}]   t = {e['t']:.3f} s: {e['cause']} {e['values']}")
+        else:
+            say(f"[{name}] safety watchdog off")
     evaluation = evaluate(logs)
     files: dict[str, Path] = {}
     for name, run in logs.items():
@@ -188,15 +225,22 @@ def reproduce(
     if plots:
         say("writing figures")
         files.update(_plot(logs, evaluation, out))
-    table = evaluation.table()
+    table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
     files["table"] = write_text_atomic(out / "table.txt", table + "\n")
+    tech_report = evaluation.to_dict()
+    for name, events in safety.items():
+        entry = tech_report.get("techniques", {}).get(name)
+        if isinstance(entry, dict):
+            entry["safety_events"] = events
     report = {
         "format": "massage_opt.reproduce",
         "version": 1,
         "synthetic": True,
         "note": "simulated (PyBullet) robot runs compared with the seed paper's Tables I-II",
         "quick": bool(quick),
-        **evaluation.to_dict(),
+        **tech_report,
+        "watchdog": bool(watchdog),
+        "safety_events_total": sum(len(v) for v in safety.values()),
         "plans": {
             name: {
                 "frequency": float(p.frequency),
@@ -217,7 +261,30 @@ def reproduce(
         out / "report.json", json.dumps(_clean(report), indent=2) + "\n"
     )
     say(f"wrote {out / 'report.json'}")
-    return ReproduceResult(evaluation, logs, plans, files, timings, out)
+    return ReproduceResult(
+        evaluation, logs, plans, files, timings, out, safety, watchdog=bool(watchdog)
+    )
+
+
+def safety_summary(safety: dict[str, list[dict[str, Any]]], watchdog: bool = True) -> str:
+    """Lines that state the safety outcome under the table: the events per technique and,
+    if any, a warning that those runs ended in a protective stop."""
+    if not watchdog:
+        return "safety watchdog: OFF (--no-watchdog): no safety check was made"
+    total = sum(len(v) for v in safety.values())
+    counts = ", ".join(f"{name} {len(events)}" for name, events in safety.items())
+    lines = [f"safety events (watchdog on, ISO/TS 15066 limits): {total} ({counts})"]
+    if total:
+        lines.append(
+            f"!!! SAFETY: {total} safety event(s): the watchdog tripped and the protective "
+            "stop ended the run of: "
+            + ", ".join(name for name, events in safety.items() if events)
+            + " -- the scores of those runs do not describe a completed massage"
+        )
+        for name, events in safety.items():
+            for e in events:
+                lines.append(f"!!!   {name} t = {e['t']:.3f} s: {e['cause']} {e['values']}")
+    return "\n".join(lines)
 
 
 def _clean(value: Any) -> Any:
@@ -226,4 +293,4 @@ def _clean(value: Any) -> Any:
     return _jsonable(value)
 
 
-__all__ = ["DEFAULT_OUT", "TECHNIQUES", "ReproduceResult", "reproduce"]
+__all__ = ["DEFAULT_OUT", "TECHNIQUES", "ReproduceResult", "reproduce", "safety_summary"]

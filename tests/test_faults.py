@@ -193,3 +193,21 @@ def test_contact_lost_stops(setup):
     # the tool went back up: the last commanded pose is above the one at the trip
     k = np.flatnonzero(log.phase == "protective_stop")[0]
     assert log.tool_pose[-1, 2] > log.tool_pose[k, 2] + 0.02
+
+
+def test_watchdog_judges_the_region_under_the_tool(setup):
+    """The push stroke runs from the lumbar region (plan limit 126 N) into the hip (108 N):
+    a desired force of 117 N while the tool is over the hip trips on the hip's limit,
+    though it is within the limit of the plan's region (lumbar)."""
+    robot, scene, limits, trajs = setup
+    tool = trajs["push"].meta["tool"]
+    assert trajs["push"].meta["region"] == "lumbar"
+    force = 0.5 * (limits.plan_force("hip", tool) + limits.plan_force("lumbar", tool))
+    t_hip = 1.4  # [s] the tool is at the far end of the stroke (x ~ 0.63 m, hip)
+    spike = DesiredForceSpike(t_hip, duration=0.05, force=force)
+    log, watchdog = run(setup, "push", [spike], t_hip + 0.1)
+    out = outcome(setup, log, t_hip)
+    common_checks(log, out, min_margin=60.0)
+    assert out["first_event"] == "desired_force" and out["periods_to_stop"] == 0
+    assert out["event_values"]["region"] == "hip"
+    assert out["event_values"]["limit"] == pytest.approx(limits.plan_force("hip", tool))

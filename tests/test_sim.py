@@ -202,8 +202,31 @@ def test_press_tracks_desired_force(plans):
     assert np.abs(log.wrist_force[m] - log.plate_force[m]).mean() < 1.0
 
 
+class _RegionRecorder:
+    """The default watchdog, recording the region it is given each period."""
+
+    def __init__(self, robot, scene, plan):
+        from massage_opt.control.safety import default_watchdog
+
+        self.inner = default_watchdog(robot, scene, plan)
+        self.regions = []
+
+    def check(self, inp):
+        self.regions.append(inp.region)
+        return self.inner.check(inp)
+
+    @property
+    def tripped(self):
+        return self.inner.tripped
+
+
 def test_push_strokes_along_the_body_in_contact(plans):
-    log = _run(plans, "push", cycles=1)
+    robot, scene, p = plans
+    watchdog = _RegionRecorder(robot, scene, p["push"])
+    log = _run(plans, "push", cycles=1, watchdog=watchdog)
+    # the watchdog judges the region under the tool: the stroke crosses into the hip
+    assert {"lumbar", "hip"} <= set(watchdog.regions)
+    assert not [e for e in log.events if e["kind"] == "safety"]
     tech = log.mask("technique")
     assert np.ptp(log.tool_pose[tech, 0]) > 0.15  # a ~20 cm stroke
     c = _contact(log)
@@ -214,7 +237,8 @@ def test_push_strokes_along_the_body_in_contact(plans):
 def test_vibrate_switches_module_on_at_target(plans):
     from massage_opt.analysis.features import spectrum
 
-    log = _run(plans, "vibrate", cycles=1)
+    log = _run(plans, "vibrate", cycles=3, watchdog=True)
+    assert not [e for e in log.events if e["kind"] == "safety"]
     on = [e for e in log.events if e["cause"] == "vibration_on"]
     assert on, "vibration module never switched on"
     assert on[0]["values"]["force"] >= 0.9 * on[0]["values"]["f_d"]
@@ -222,6 +246,13 @@ def test_vibrate_switches_module_on_at_target(plans):
     assert vib.sum() > 100
     spec = spectrum(log.plate_force[vib] - log.plate_force[vib].mean(), log.rate)
     assert spec.peak == pytest.approx(7.49, rel=0.05)
+    # switching off fades the head out: no knock on the wrist channel (a target jump to 0
+    # read up to ~90 N here, 13 N at the third switch-off of this run)
+    off = [e["t"] for e in log.events if e["cause"] == "vibration_off"]
+    assert len(off) == 3
+    for t_off in off:
+        m = (log.t > t_off - 0.05) & (log.t < t_off + 0.25)
+        assert np.abs(log.wrist_force[m] - log.plate_force[m]).max() < 4.0  # [N]
 
 
 def test_beat_runs_in_position_mode_with_strike_correction(plans):
@@ -284,6 +315,12 @@ def test_tiny_reproduce_writes_valid_report(tmp_path, plans):
     assert (tmp_path / "press_run.csv").exists() and (tmp_path / "table.txt").exists()
     assert "paper robot" in result.evaluation.table() and any("simulating" in s for s in lines)
     assert report["paper_score"] == result.evaluation.paper_score
+    # the run is under the safety watchdog and the default press trips nothing
+    assert report["watchdog"] is True
+    assert report["safety_events_total"] == 0
+    assert report["techniques"]["press"]["safety_events"] == []
+    assert "[press] safety events: 0" in lines
+    assert "safety events (watchdog on" in (tmp_path / "table.txt").read_text()
 
 
 class _Stiffness:

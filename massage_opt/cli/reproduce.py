@@ -2,7 +2,9 @@
 
 problems -> plan -> retime -> simulate (PyBullet, adaptive admittance) -> compare, for beat,
 press, push and vibrate; prints the Table II analog (expert | paper robot | ours) with
-pass/fail and writes the figures, run logs and ``report.json`` to DIR."""
+pass/fail and the safety events (the runs are under the safety watchdog unless
+``--no-watchdog``) and writes the figures, run logs and ``report.json`` to DIR. Exit code 1
+if a safety event happened."""
 
 from __future__ import annotations
 
@@ -26,11 +28,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run only this technique (repeatable; default all four)",
     )  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument(
+        "--no-watchdog", action="store_true",
+        help="run without the safety watchdog (default: on, ISO/TS 15066 limits)",
+    )  # fmt: skip
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reproduce import reproduce
+    from ..reproduce import reproduce, safety_summary
 
     start = time.perf_counter()
 
@@ -43,8 +49,10 @@ def run(args: argparse.Namespace) -> int:
         techniques=tuple(args.technique or TECHNIQUES),
         progress=progress,
         plots=not args.no_plots,
+        watchdog=not args.no_watchdog,
     )
     print(result.evaluation.table())
+    print(safety_summary(result.safety_events, result.watchdog))
     rtf = {n: r.meta["real_time_factor"] for n, r in result.logs.items()}
     print(
         "real-time factor (simulated s per wall s): "
@@ -54,4 +62,5 @@ def run(args: argparse.Namespace) -> int:
         f"results in {result.out}/ (report.json, table.txt, fig7.png, *_run.csv); "
         f"total {time.perf_counter() - start:.0f} s"
     )
-    return 0
+    # a tripped watchdog is a failed reproduction: exit 1 (library errors exit 2)
+    return 1 if result.safety_events_total else 0

@@ -1,5 +1,7 @@
 """``massage-opt simulate SOURCE``: run a technique in PyBullet under the adaptive admittance
-and write the run log; prints the features against the expert and the tracking errors.
+and write the run log; prints the features against the expert, the tracking errors and the
+safety events (the run is under the safety watchdog unless ``--no-watchdog``; exit code 1 if
+it tripped).
 
 SOURCE is a technique or problem name (planned now), a problem TOML file (planned now), a
 plan JSON (``massage-opt plan --out plan.json``) or a trajectory CSV/JSON (``massage-opt plan
@@ -25,6 +27,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, help="stop after this simulated time [s]")
     parser.add_argument("--out", default=None, help="run log CSV (default <technique>_run.csv)")
     parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    parser.add_argument(
+        "--no-watchdog", action="store_true",
+        help="run without the safety watchdog (default: on, ISO/TS 15066 limits)",
+    )  # fmt: skip
     parser.set_defaults(func=run)
 
 
@@ -64,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
     log = simulate(
         source, robot=robot, scene=scene, cycles=args.cycles, duration=args.duration,
-        progress=progress, gui=args.gui,
+        progress=progress, gui=args.gui, watchdog=not args.no_watchdog,
     )  # fmt: skip
     technique = str(log.meta.get("technique") or "run")
     out = Path(args.out or f"{technique}_run.csv")
@@ -75,4 +81,16 @@ def run(args: argparse.Namespace) -> int:
         print(result.expert.table())
         for channel, err in result.tracking.items():
             print(f"tracking ({channel}): RMS {err.rms:.2f} N, max {err.max:.2f} N")
-    return 0
+    safety = [e for e in log.events if e.get("kind") == "safety"]
+    if args.no_watchdog:
+        print("safety watchdog: OFF (--no-watchdog): no safety check was made")
+        return 0
+    for e in safety:
+        print(f"safety event at t = {e['t']:.3f} s: {e['cause']} {e['values']}")
+    print(f"safety events: {len(safety)}")
+    if safety:
+        print(
+            f"!!! SAFETY: the watchdog tripped at t = {safety[0]['t']:.3f} s "
+            f"({safety[0]['cause']}); the protective stop ended the run"
+        )
+    return 1 if safety else 0

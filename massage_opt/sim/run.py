@@ -13,9 +13,10 @@ Each control period (8 ms by default) :func:`simulate`:
    configuration (:class:`~massage_opt.control.diffik.OffsetIK`) and passes the result
    through the Ruckig online filter, which keeps it within the joint limits;
 5. if a watchdog is given, checks the command before sending it
-   (``watchdog.check(SafetyInput(...))``); on a trip the protective stop
+   (``watchdog.check(SafetyInput(...))``, with the region under the tool and the sensor's
+   raw reading); on a trip the protective stop
    (:class:`massage_opt.control.safety.ProtectiveStop`) takes over: a jerk-limited retract
-   along the surface normal, then hold;
+   along the surface normal, then hold (its commands still screened for NaN);
 6. sends the command; the world interpolates it at the physics rate.
 
 The vibrate technique switches the hand's vibration module on once the measured force has
@@ -264,7 +265,10 @@ def simulate(
         duration: Stop after this much simulated time [s] (default: the whole session).
         cycles: Technique cycles for a one-cycle input (default: >= 5 and >= ``min_time``).
         faults: Objects with ``apply(world, t)`` called every control period.
-        watchdog: Optional :class:`massage_opt.control.safety.Watchdog`.
+        watchdog: Optional :class:`massage_opt.control.safety.Watchdog`; ``True`` builds
+            :func:`~massage_opt.control.safety.default_watchdog` (the scene's ISO/TS 15066
+            limits). Each period it is given the region under the tool (the push stroke
+            crosses from the lumbar region into the hip, whose limit is lower).
         progress: Called as ``progress(t, t_end)`` about once per simulated second.
         controller: The admittance (default :class:`AdaptiveAdmittance` at the period).
         physics_rate: Physics rate [Hz] (>= 1000).
@@ -296,6 +300,15 @@ def simulate(
     if t_end <= 0:
         raise InvalidInput("duration", duration, "> 0 s")
     faults = list(faults)
+    if watchdog is True:
+        from ..control.safety import default_watchdog
+
+        # the run's tool and region (a trajectory file may not name them)
+        watchdog = default_watchdog(
+            robot, scene, _Named(period, {**meta, "tool": frame, "region": region})
+        )
+    elif watchdog is False:
+        watchdog = None
 
     bounds = tissue_bounds(robot, scene, traj, frame)
     # A stroke slides over the patch grid: a fine grid keeps the caps' bumps small. A tool
@@ -483,6 +496,12 @@ def simulate(
             if watchdog is not None and stop is None:
                 from ..control.safety import SafetyInput
 
+                # the region under the tool now (measured last period), not the plan's
+                xy = rows["tool_pose"][-1][:2] if rows["tool_pose"] else p_world[:2]
+                try:
+                    here = scene.region_at(xy[0], xy[1]).name
+                except InvalidInput:  # over no region: the plan's
+                    here = region
                 new = watchdog.check(
                     SafetyInput(
                         t=t,
@@ -496,7 +515,8 @@ def simulate(
                         q_previous=q_prev,
                         contact_expected=active,
                         desired_force=f_d,
-                        region=region,
+                        region=here,
+                        sensor_value=sample.force,
                     )
                 )
                 for e in new:
@@ -511,6 +531,18 @@ def simulate(
                         world.vibrate(False)
             if stop is not None:
                 q_next = np.asarray(stop.step(), dtype=float)
+                if watchdog is not None:
+                    from ..control.safety import SafetyInput
+
+                    # a tripped watchdog still screens the stop's commands for NaN
+                    for e in watchdog.check(
+                        SafetyInput(t, 0.0, None, q_next, q_prev, desired_force=0.0)
+                    ):
+                        events.append(
+                            {"t": e.t, "kind": "safety", "cause": e.cause, "values": e.values}
+                        )
+                if not np.all(np.isfinite(q_next)):
+                    q_next = q_prev.copy()  # hold rather than send a NaN
                 dq_send = (q_next - q_prev) / period
                 q_send = q_next
             world.command(q_send, dq_send)
@@ -556,6 +588,8 @@ def simulate(
             },
             "tissue_patches": world.tissue.n,
             "tissue_bounds": bounds,
+            "watchdog": watchdog is not None,
+            "safety_events": sum(e.get("kind") == "safety" for e in events),
             "synthetic": True,
         }
     )
@@ -637,6 +671,15 @@ def _return_time(traj: Any) -> float:
             run = 0
     inner = gaps[1:] if len(gaps) > 1 else gaps
     return float(np.median(inner) * traj.period) if inner else 0.2
+
+
+@dataclass
+class _Named:
+    """What :func:`~massage_opt.control.safety.default_watchdog` reads of a trajectory."""
+
+    period: float
+    meta: dict[str, Any]
+    phase: tuple = ()
 
 
 def _protective_stop(watchdog, robot, frame, normal, q, dq, period, scene):

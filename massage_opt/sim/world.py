@@ -9,7 +9,10 @@ tissue on its table, the wrist F/T sensor and the force plate.
 * The arm's link masses are scaled to the Zu7's 22 kg (the description's inertials sum to
   about 91 kg, FACTS.md §1), and its joint servos are stiff.
 * The hand's ``vibration_joint`` is driven as a joint: :meth:`World.vibrate` switches a
-  sinusoid of the given frequency and amplitude on or off.
+  sinusoid of the given frequency and amplitude on or off. Switching off fades the
+  amplitude out over one vibration period (a real motor coasts down): a joint target that
+  jumps from ``A sin(wt)`` to 0 in one physics step knocks the head into the tissue and
+  reads as a single ~90 N wrist sample.
 * The tissue (:class:`massage_opt.sim.tissue.TissueLayer`) covers ``tissue_bounds``;
   there is no other collision geometry on the patient side (the table is drawn only).
 
@@ -209,6 +212,7 @@ class World:
         self._vib_frequency = VIBRATION_FREQUENCY
         self._vib_amplitude = VIBRATION_AMPLITUDE
         self._vib_t0 = 0.0
+        self._vib_off_at: float | None = None  # start of the fade-out [s] (None: no fade)
         self._body_offset = np.zeros(3)
         # A desired force that replaces the plan's (fault injection); read by simulate().
         self.f_d_override: float | None = None
@@ -349,12 +353,43 @@ class World:
                 raise InvalidInput("amplitude", amplitude, "<= 0.002 m (vibration_joint range)")
             self._vib_amplitude = a
         if on and not self._vib_on:
-            self._vib_t0 = self.t
+            if self._vib_off_at is None or self._fade(self.t) <= 0.0:
+                self._vib_t0 = self.t  # a fresh start (a fade in progress keeps its phase)
+            self._vib_off_at = None
+        elif not on and self._vib_on:
+            self._vib_off_at = self.t  # fade out over one vibration period
         self._vib_on = bool(on)
+
+    def _fade(self, t: float) -> float:
+        """Amplitude factor [-] of the vibration at time ``t`` [s]: 1 while on, a raised
+        cosine from 1 to 0 over one vibration period after switch-off, then 0."""
+        if self._vib_on:
+            return 1.0
+        if self._vib_off_at is None:
+            return 0.0
+        s = (t - self._vib_off_at) * self._vib_frequency
+        return 0.5 * (1.0 + math.cos(math.pi * s)) if s < 1.0 else 0.0
+
+    def _vibration_target(self, t: float) -> tuple[float, float]:
+        """Vibration joint target position [m] and velocity [m/s] at time ``t`` [s]."""
+        fade = self._fade(t)
+        if fade <= 0.0:
+            return 0.0, 0.0
+        w = 2 * math.pi * self._vib_frequency
+        tv = t - self._vib_t0
+        a = self._vib_amplitude
+        target = fade * a * math.sin(w * tv)
+        rate = fade * a * w * math.cos(w * tv)
+        if not self._vib_on:  # d(fade)/dt of the raised cosine
+            s = (t - self._vib_off_at) * self._vib_frequency
+            dfade = -0.5 * math.pi * self._vib_frequency * math.sin(math.pi * s)
+            rate += dfade * a * math.sin(w * tv)
+        return target, rate
 
     @property
     def vibrating(self) -> bool:
-        """Whether the vibration module is on."""
+        """Whether the vibration module is switched on (after switch-off its amplitude still
+        fades out over one vibration period)."""
         return self._vib_on
 
     def step(self) -> StepResult:
@@ -388,10 +423,7 @@ class World:
                 physicsClientId=cid,
             )
             if vib is not None:
-                tv = self.t + self.physics_dt - self._vib_t0
-                w = 2 * math.pi * self._vib_frequency
-                target = self._vib_amplitude * math.sin(w * tv) if self._vib_on else 0.0
-                rate = self._vib_amplitude * w * math.cos(w * tv) if self._vib_on else 0.0
+                target, rate = self._vibration_target(self.t + self.physics_dt)
                 p.setJointMotorControl2(
                     self.body,
                     vib,
