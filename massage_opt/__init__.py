@@ -112,6 +112,7 @@ from .reference import (
 from .reproduce import (
     ReproduceResult,
     reproduce,
+    safety_summary,
 )
 from .robot import (
     KNOWN_ARMS,
@@ -270,6 +271,7 @@ __all__ = [
     "point_to_point",
     "reproduce",
     "retime",
+    "safety_summary",
     "save_recording",
     "session",
     "simulate",
