@@ -321,8 +321,14 @@ def plan(
     profile: Any = None,
     warm_start: Any = None,
     search_rtol: float = 0.01,
+    safety_limits: Any = None,
 ) -> Plan:
-    """Plan one cycle of a technique.
+    """Plan one cycle of a technique, checked against the safety limits.
+
+    After solving, :func:`massage_opt.control.safety.check_plan` checks the desired force
+    against the region's planning limit (ISO/TS 15066 Annex A with margins, and a patient's
+    tightened limit) and the tool speed near the body; a plan over either is rejected here,
+    at planning time. The check's result is in ``plan.meta["safety"]``.
 
     Args:
         technique_or_problem: ``"beat"``/``"press"``/``"push"``/``"vibrate"`` (a shipped
@@ -336,16 +342,28 @@ def plan(
         profile: Desired force profile (default: the technique's fitted profile).
         warm_start: An :class:`~massage_opt.ocp.OCPSolution` to start from.
         search_rtol: Relative precision [-] of the feasibility search's bisections.
+        safety_limits: A :class:`~massage_opt.control.safety.SafetyLimits` (e.g. the
+            scene's, tightened for a patient); default ``SafetyLimits.from_scene(scene)``.
 
     Raises:
+        ForceLimitExceeded: The desired force exceeds the region's limit (the error names
+            the region, the limit [N] and the requested force [N]).
+        SpeedLimitExceeded: The tool moves faster than allowed near the body (region,
+            limit [m/s], requested speed [m/s]).
         InfeasibleTechnique: The requested timing/amplitude is infeasible (with the
             achievable values) and ``accept_nearest`` is off.
         SolverFailure: The solver failed on a feasible-looking request.
     """
+    from .control.safety import SafetyLimits
     from .ocp import build_ocp, solve_ocp
 
     t0 = time.perf_counter()
     problem = _resolve_problem(technique_or_problem)
+    if safety_limits is not None and not isinstance(safety_limits, SafetyLimits):
+        raise InvalidInput(
+            "safety_limits", type(safety_limits).__name__,
+            "a SafetyLimits (e.g. SafetyLimits.from_scene(scene).tightened(40.0)) or None",
+        )  # fmt: skip
     if robot is None:
         from .robot import load_robot
 
@@ -354,6 +372,8 @@ def plan(
         from .body import default_scene
 
         scene = default_scene(robot)
+    if safety_limits is None:
+        safety_limits = SafetyLimits.from_scene(scene)
     accept = problem.accept_nearest if accept_nearest is None else bool(accept_nearest)
     ocp = build_ocp(problem, robot, scene, profile, knots=knots, solver=solver)
     sol = solve_ocp(ocp, warm_start=warm_start)
@@ -396,7 +416,30 @@ def plan(
         meta["accepted_nearest"] = True
         meta["nearest_kept"] = "amplitude" if mode == "frequency" else "frequency"
     meta["used"] = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
-    return _make_plan(ocp, sol, meta, time.perf_counter() - t0)
+    result = _make_plan(ocp, sol, meta, time.perf_counter() - t0)
+    result.meta["safety"] = _check_safety(result, safety_limits, scene, robot)
+    return result
+
+
+def _check_safety(result: Plan, limits: Any, scene: Any, robot: Any) -> dict[str, Any]:
+    """Check the plan against the safety limits (raises on a violation, logged)."""
+    from dataclasses import asdict
+
+    from .control.safety import check_plan
+    from .errors import SafetyViolation
+
+    try:
+        check = check_plan(result, limits, scene, robot)
+    except SafetyViolation as exc:
+        logger.warning("plan rejected by the safety check: %s", exc)
+        raise
+    out = asdict(check)
+    out["patient_limits"] = {
+        name: r.patient_force for name, r in limits.regions.items() if r.patient_force
+    }
+    # an untouched margin is inf (nothing near the body / no contact): JSON has no inf
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in out.items()}  # fmt: skip
 
 
 def _continuation(ocp: Any, failed: Any) -> Any:

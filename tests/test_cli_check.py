@@ -88,3 +88,21 @@ def test_default_arm_limits_apply(tmp_path, capsys):
     small = retime(np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.0]]), LIMITS)
     assert main(["check", str(small.to_csv(tmp_path / "small.csv"))]) == 2
     assert "joint" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("technique", ["press", "push"])
+def test_every_planned_trajectory_passes_check(technique, tmp_path, capsys):
+    """Issue 5: what ``massage-opt plan T --out X.csv`` writes passes ``massage-opt check``;
+    issue 7: and it is within the near-body tool speed (checked before writing)."""
+    from massage_opt.timing.trajectory import load_trajectory
+
+    out = tmp_path / f"{technique}.csv"
+    assert main(["plan", technique, "--knots", "30", "--cycles", "2", "--out", str(out)]) == 0
+    assert "2 cycles" in capsys.readouterr().out
+    assert main(["check", str(out)]) == 0
+    assert "OK" in capsys.readouterr().out
+    traj = load_trajectory(out)
+    assert [p for p, _, _ in traj.phases()] == ["approach", "technique", "retract"]
+    safety = traj.meta["safety"]
+    assert safety["peak_speed_near_body"] > 0.0 and safety["speed_margin"] >= 0.0
+    assert traj.meta["session"]["near_body"]["ok"]

@@ -158,7 +158,13 @@ def test_fatrop_and_warm_start(robot, scene):
         solve_ocp(ocp, solver="snopt")
 
 
-def test_expert_beat_is_infeasible_with_achievable_values(robot, scene):
+@pytest.fixture(scope="module")
+def beat_nearest(robot, scene):
+    problem = load_problem("beat").with_solver(knots=20)
+    return plan(problem, robot, scene, accept_nearest=True, search_rtol=0.05)
+
+
+def test_expert_beat_is_infeasible_with_achievable_values(robot, scene, beat_nearest):
     problem = load_problem("beat").with_solver(knots=20)
     with pytest.raises(InfeasibleTechnique) as info:
         plan(problem, robot, scene, search_rtol=0.05)
@@ -173,7 +179,7 @@ def test_expert_beat_is_infeasible_with_achievable_values(robot, scene):
     assert "max_frequency_at_amplitude" in str(err)
 
     # accept_nearest plans one of the two, records it, and the result is feasible
-    nearest = plan(problem, robot, scene, accept_nearest=True, search_rtol=0.05)
+    nearest = beat_nearest
     meta = nearest.meta
     assert meta["accepted_nearest"] is True
     assert meta["achievable"] == pytest.approx(err.achievable)
@@ -219,3 +225,71 @@ def test_cli_plan_writes_atomically_and_fails_cleanly(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "solver.knots" in err[0] and "[10, 2000]" in err[0]
     assert not target.exists() and list(tmp_path.glob(".never*")) == []
+
+
+@pytest.mark.parametrize("technique", ["press", "push", "vibrate"])
+def test_sessions_of_the_default_plans_pass_the_safety_check(plans, robot, scene, technique):
+    from massage_opt.control.safety import SafetyLimits, check_plan
+    from massage_opt.errors import SpeedLimitExceeded
+    from massage_opt.timing import retime, session
+
+    p = plans[technique]
+    assert p.meta["safety"]["ok"] is True  # plan() checked the cycle itself
+    safety = SafetyLimits.from_scene(scene)
+    cycle = retime(p, robot.limits, method="ruckig")
+    # the old single time-optimal approach reaches the skin at 0.4-0.7 m/s
+    with pytest.raises(SpeedLimitExceeded):
+        check_plan(session(robot.q_home, cycle, 2, robot.limits), safety, scene, robot)
+    full = session(robot.q_home, cycle, 2, robot.limits, robot=robot, scene=scene)
+    report = check_plan(full, safety, scene, robot)
+    assert report.peak_speed_near_body <= safety.max_tool_speed
+    assert full.check(robot.limits, tol=1e-6).ok
+
+
+def test_plan_rejects_a_force_above_the_patient_limit(robot, scene):
+    from massage_opt.control.safety import SafetyLimits
+    from massage_opt.errors import ForceLimitExceeded, InvalidInput
+
+    patient = SafetyLimits.from_scene(scene).tightened(40.0, region="lumbar")
+    limit = patient.plan_force("lumbar", "palm")  # 40 N less the margins: 24 N
+    assert limit == pytest.approx(24.0)
+    with pytest.raises(ForceLimitExceeded) as info:
+        plan("press", robot, scene, knots=30, safety_limits=patient)
+    err = info.value
+    assert err.region == "lumbar" and err.limit == pytest.approx(limit)
+    assert err.requested > limit  # the press asks ~42 N at its peak
+    assert (
+        "lumbar" in str(err) and f"{limit:.4g}" in str(err) and f"{err.requested:.4g}" in str(err)
+    )
+    # a limit the press stays below passes, and the check is recorded in the plan
+    looser = SafetyLimits.from_scene(scene).tightened(100.0, region="lumbar")
+    ok = plan("press", robot, scene, knots=30, safety_limits=looser)
+    safety = ok.meta["safety"]
+    assert safety["ok"] and safety["patient_limits"] == {"lumbar": 100.0}
+    assert 0.0 < safety["force_margin"] and safety["peak_force"]["lumbar"] < 60.0
+    with pytest.raises(InvalidInput, match="safety_limits"):
+        plan("press", robot, scene, knots=30, safety_limits={"lumbar": 40.0})
+
+
+def test_beat_session_starts_at_the_top_of_the_stroke(robot, scene, beat_nearest):
+    """The beat's cycle starts at the strike's bottom with nearly full joint acceleration:
+    no approach reaches that state below 0.25 m/s (~0.36 m/s just before it), so the
+    session starts the periodic cycle where the fist is highest and passes the check."""
+    from massage_opt.control.safety import SafetyLimits, check_plan
+    from massage_opt.timing import retime, session
+
+    cycle = retime(beat_nearest, robot.limits, method="ruckig")
+    assert cycle.meta["timing"]["exact"]
+    full = session(robot.q_home, cycle, 3, robot.limits, robot=robot, scene=scene)
+    near = full.meta["session"]["near_body"]
+    assert near["ok"] and 0 < near["cycle_start_sample"] < cycle.n_samples - 1
+    start = near["cycle_start_sample"]
+    a = int(np.flatnonzero(full.phase == "technique")[0])
+    np.testing.assert_array_equal(full.q[a], cycle.q[start])
+    assert np.sum(full.phase == "technique") == 3 * (cycle.n_samples - 1)
+    assert sorted(full.f_d[full.phase == "technique"]) == pytest.approx(
+        sorted(np.r_[cycle.f_d[1:], cycle.f_d[1:], cycle.f_d[1:]]), abs=1e-12
+    )
+    report = check_plan(full, SafetyLimits.from_scene(scene), scene, robot)
+    assert report.speed_margin >= 0.0
+    assert full.check(robot.limits, tol=1e-6).ok

@@ -191,7 +191,7 @@ def _contact(log):
 
 
 def test_press_tracks_desired_force(plans):
-    log = _run(plans, "press", cycles=1, duration=3.5)
+    log = _run(plans, "press", cycles=1, duration=4.0)
     assert np.all(np.isfinite(log.q)) and np.all(np.isfinite(log.plate_force))
     m = _contact(log) & (log.t > log.t[_contact(log)][0] + 1.5)
     assert m.sum() > 100

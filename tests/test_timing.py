@@ -545,3 +545,90 @@ def test_loaded_nan_is_reported_not_hidden(tmp_path):
     back = load_trajectory(traj.to_csv(tmp_path / "nan.csv"))
     assert back.equals(traj)
     assert any(v.quantity == "nan" for v in back.check(limits).violations)
+
+
+# -- sessions near the body (the real arm) ---------------------------------------------------
+@pytest.fixture(scope="module")
+def arm_cycle():
+    """A synthetic press-like cycle on the Zu7: the palm 5 mm into the skin over the lumbar
+    target, rocking about it (periodic, moving at its start), f_d 20-30 N."""
+    import pinocchio as pin
+
+    from massage_opt.body import default_scene
+    from massage_opt.kinematics import solve_ik
+    from massage_opt.robot import load_robot
+
+    robot = load_robot()
+    scene = default_scene(robot)
+    target = scene.target("shenshu")
+    down = np.diag([1.0, -1.0, -1.0])  # palm z into the body, x along the spine
+    pose = pin.SE3(down, target.position - 0.005 * target.normal)
+    q_contact = solve_ik(robot, scene.robot_base.inverse() * pose, "palm").q
+    plan = sine_plan(6, 0.02, 0.5)
+    plan.q = q_contact + (plan.q - plan.q[0]) * np.r_[1.0, 0, 0, 0, 0, 0]
+    plan.dq = plan.dq * np.r_[1.0, 0, 0, 0, 0, 0]
+    plan.ddq = plan.ddq * np.r_[1.0, 0, 0, 0, 0, 0]
+    plan.meta = {"technique": "press", "tool": "palm", "region": "lumbar"}
+    return robot, scene, retime(plan, robot.limits, method="ruckig")
+
+
+def _tool_speed_and_clearance(robot, scene, traj, frame="palm"):
+    """Independent of the library: Pinocchio frame velocity and the scene's clearance."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    fid = model.getFrameId(frame)
+    speed, clearance = [], []
+    for q, dq in zip(traj.q, traj.dq, strict=True):
+        pin.forwardKinematics(model, data, q, dq)
+        pin.updateFramePlacement(model, data, fid)
+        p = scene.robot_base.act(data.oMf[fid].translation)
+        v = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        speed.append(np.linalg.norm(v))
+        clearance.append(p[2] - scene.surface_height(p[0], p[1]))
+    return np.array(speed), np.array(clearance)
+
+
+def test_session_keeps_the_near_body_speed_limit(arm_cycle):
+    from massage_opt.control.safety import SafetyLimits, check_plan
+    from massage_opt.errors import SpeedLimitExceeded
+
+    robot, scene, cycle = arm_cycle
+    limits = robot.limits
+    assert cycle.meta["timing"]["exact"] and np.any(cycle.dq[0])  # starts in motion
+    safety = SafetyLimits.from_scene(scene)
+    # without the robot: one time-optimal move each way, far too fast at the skin
+    fast = session(robot.q_home, cycle, 2, limits)
+    with pytest.raises(SpeedLimitExceeded, match="lumbar") as info:
+        check_plan(fast, safety, scene, robot)
+    assert info.value.limit == pytest.approx(0.25) and info.value.requested > 0.4
+
+    safe = session(robot.q_home, cycle, 2, limits, robot=robot, scene=scene)
+    assert safe.check(limits, tol=TOL).ok
+    assert [x for x, _, _ in safe.phases()] == ["approach", "technique", "retract"]
+    np.testing.assert_array_equal(safe.q[[0, -1]], [robot.q_home, robot.q_home])
+    assert not np.any(safe.dq[[0, -1]]) and not np.any(safe.ddq[[0, -1]])
+    a, b = [(x, y) for label, x, y in safe.phases() if label == "technique"][0]
+    np.testing.assert_array_equal(
+        safe.q[a : b + 1 : cycle.n_samples - 1][:3], cycle.q[[0, -1, -1]]
+    )
+    np.testing.assert_array_equal(safe.dq[a], cycle.dq[0])
+    speed, clearance = _tool_speed_and_clearance(robot, scene, safe)
+    moves = ~safe.phase_mask("technique")
+    near = moves & (clearance < 0.05)
+    assert near.sum() > 20  # the descent and the ascent pass through the zone
+    assert np.max(speed[near]) <= 0.25
+    assert np.max(speed[moves]) > 0.4  # far from the body the moves keep the full limits
+    # both moves stop at the 6 cm standoff above the skin over the cycle's ends
+    stops = np.flatnonzero(moves & (np.linalg.norm(safe.dq, axis=1) == 0))
+    assert np.sum(np.abs(clearance[stops] - 0.06) < 1e-3) == 2  # the skin curves
+    report = check_plan(safe, safety, scene, robot)
+    assert report.peak_speed_near_body <= 0.25 and report.speed_margin >= 0.0
+    nb = safe.meta["session"]["near_body"]
+    assert nb["ok"] and nb["approach"]["slow"]["peak_speed"] <= 0.225 + 1e-9
+    assert safe.duration > fast.duration  # the price: the slow last stretch each way
+    # without a scene: normal = palm -z, clearance measured from the cycle's tool points
+    plain = session(robot.q_home, cycle, 1, limits, robot=robot)
+    check_plan(plain, safety, scene, robot)
+    with pytest.raises(InvalidInput, match="standoff"):
+        session(robot.q_home, cycle, 1, limits, robot=robot, standoff=-0.1)

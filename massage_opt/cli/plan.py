@@ -1,10 +1,15 @@
 """``massage-opt plan TECHNIQUE``: plan one technique cycle with the OCP and write the plan
 (JSON) or, for ``.csv`` / ``--format trajectory``, the controller-rate session trajectory
-(approach, the problem's number of cycles, retract) at the 8 ms servo period."""
+(approach, the problem's number of cycles, retract) at the 8 ms servo period.
+
+Both are safety-checked before anything is written (:func:`massage_opt.control.safety.
+check_plan`: the region's force limit, the tool speed near the body); a violation exits 2
+with one line naming the region, the limit and the requested value."""
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ..errors import InvalidInput
@@ -53,7 +58,14 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     if args.knots is not None:
         problem = problem.with_solver(knots=args.knots)
-    result = plan(problem, solver=args.solver, accept_nearest=args.accept_nearest or None)
+    from ..body import default_scene
+    from ..robot import load_robot
+
+    robot = load_robot()
+    scene = default_scene(robot)
+    result = plan(
+        problem, robot, scene, solver=args.solver, accept_nearest=args.accept_nearest or None
+    )
     meta = result.meta
     note = ""
     if meta.get("accepted_nearest"):
@@ -66,13 +78,21 @@ def run(args: argparse.Namespace) -> int:
         result.to_json(out)
         what = f"plan, {len(result.t)} knots"
     else:
-        from ..robot import load_robot
+        from ..control.safety import SafetyLimits, check_plan
         from ..timing import retime, session
 
-        robot = load_robot()
         cycle = retime(result, robot.limits, method="ruckig", period=0.008)
         n = problem.timing.cycles if args.cycles is None else args.cycles
-        traj = session(robot.q_home, cycle, n, robot.limits)
+        traj = session(robot.q_home, cycle, n, robot.limits, robot=robot, scene=scene)
+        safety = check_plan(traj, SafetyLimits.from_scene(scene), scene, robot)
+        traj.meta["safety"] = {
+            name: (value if math.isfinite(value) else None)  # JSON has no inf
+            for name, value in (
+                ("peak_speed_near_body", safety.peak_speed_near_body),
+                ("speed_margin", safety.speed_margin),
+                ("force_margin", safety.force_margin),
+            )
+        }
         if out.suffix.lower() == ".csv":
             traj.to_csv(out)
         else:

@@ -182,6 +182,7 @@ def prepare_trajectory(
     plan_or_trajectory: Any,
     robot: Any,
     *,
+    scene: Any = None,
     cycles: int | None = None,
     min_time: float = MIN_TECHNIQUE_TIME,
 ) -> Any:
@@ -190,7 +191,9 @@ def prepare_trajectory(
     Accepts a :class:`~massage_opt.timing.Trajectory` that already is a session (it has an
     ``approach`` phase: run as given), a single-cycle Trajectory, or a planner
     :class:`~massage_opt.planner.Plan` (retimed with Ruckig on its own timing). A single
-    cycle is repeated ``cycles`` times (default: at least 5 cycles and ``min_time``).
+    cycle is repeated ``cycles`` times (default: at least 5 cycles and ``min_time``); with
+    ``scene`` the approach and retract keep the near-body tool speed limit
+    (:func:`massage_opt.timing.session`).
     """
     from ..timing import Trajectory, retime, session
 
@@ -206,7 +209,7 @@ def prepare_trajectory(
             "plan_or_trajectory", type(plan_or_trajectory).__name__, "a Plan or a Trajectory"
         )
     n = _cycles_needed(cycle.duration, cycles, min_time)
-    return session(robot.q_home, cycle, n, robot.limits)
+    return session(robot.q_home, cycle, n, robot.limits, robot=robot, scene=scene)
 
 
 def _tool_path(robot: Any, scene: Any, traj: Any, frame: str) -> np.ndarray:
@@ -290,7 +293,9 @@ def simulate(
 
     robot = load_robot() if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
-    traj = prepare_trajectory(plan_or_trajectory, robot, cycles=cycles, min_time=min_time)
+    traj = prepare_trajectory(
+        plan_or_trajectory, robot, scene=scene, cycles=cycles, min_time=min_time
+    )
     meta = dict(traj.meta)
     technique = str(meta.get("technique", ""))
     frame = str(meta.get("tool") or meta.get("tool_frame") or "palm")

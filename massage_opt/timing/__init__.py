@@ -4,12 +4,15 @@
   (a multiple of the Zu7's 8 ms servo period), verified against the joint limits;
 * :func:`min_duration` is TOPPRA's time-optimal duration of a path;
 * :func:`point_to_point`, :func:`through_waypoints` and :func:`session` make jerk-limited
-  approach / transition / retract moves and a whole session;
+  approach / transition / retract moves and a whole session; with the robot, the session
+  keeps the tool below the near-body speed (:func:`speed_limited_move`, a standoff pose
+  from :func:`standoff_configuration`);
 * :class:`OnlineFilter` keeps streamed joint commands within the limits;
 * :meth:`Trajectory.check`, :meth:`Trajectory.to_csv`, :meth:`Trajectory.to_json` and
   :func:`load_trajectory` check, write and read trajectories.
 """
 
+from .near_body import ToolFrame, speed_limited_move, standoff_configuration
 from .path import JointPath, as_path
 from .retime import retime
 from .ruckig_retime import JointState, OnlineFilter, point_to_point, through_waypoints
@@ -30,6 +33,7 @@ __all__ = [
     "JointPath",
     "JointState",
     "OnlineFilter",
+    "ToolFrame",
     "ToolSpeedLimit",
     "Trajectory",
     "TrajectoryCheck",
@@ -41,6 +45,8 @@ __all__ = [
     "point_to_point",
     "retime",
     "session",
+    "speed_limited_move",
+    "standoff_configuration",
     "through_waypoints",
     "validate_period",
 ]

@@ -1,18 +1,39 @@
-"""A whole massage session as one trajectory: approach, N technique cycles, retract."""
+"""A whole massage session as one trajectory: approach, N technique cycles, retract.
+
+With the robot given, the session is safe near the body by construction: the approach
+runs at the full limits to a standoff pose above the cycle's first pose (along the
+surface normal), then descends slowly enough that the tool stays below the near-body
+speed limit (0.25 m/s within 5 cm of the skin, ISO 10218-1 §5.6, the limit
+:func:`massage_opt.control.safety.check_plan` applies); the retract mirrors it.
+"""
 
 from __future__ import annotations
 
+import logging
+from typing import Any
+
 import numpy as np
 
-from .._validate import finite_array
+from .._validate import finite_array, positive
 from ..errors import InvalidInput
 from ..limits import JointLimits
+from .near_body import (
+    NEAR_BODY_DISTANCE,
+    NEAR_BODY_SPEED,
+    ToolFrame,
+    speed_limited_move,
+    standoff_configuration,
+)
 from .retime import CHECK_TOL
 from .ruckig_retime import JointState, point_to_point
 from .trajectory import Trajectory, concatenate, validate_period
 
+log = logging.getLogger(__name__)
+
 # States closer than this (q [rad], dq [rad/s], ddq [rad/s^2]) chain without a transition.
 _CHAIN_TOL = 1e-9
+# Clearance of the standoff pose above the skin [m]: 1 cm outside the near-body zone.
+STANDOFF = 0.06
 
 
 def session(
@@ -25,15 +46,38 @@ def session(
     retract_to=None,
     move_limits: JointLimits | None = None,
     check: bool = True,
+    robot: Any = None,
+    scene: Any = None,
+    tool: str | None = None,
+    standoff: float = STANDOFF,
+    near_speed: float = NEAR_BODY_SPEED,
+    near_distance: float = NEAR_BODY_DISTANCE,
+    speed_margin: float = 0.1,
 ) -> Trajectory:
-    """Join a Ruckig approach, ``n_cycles`` repetitions of a technique cycle and a Ruckig
-    retract into one trajectory.
+    """Join an approach, ``n_cycles`` repetitions of a technique cycle and a retract into
+    one trajectory (Ruckig, jerk-limited moves).
 
     The approach starts at rest at ``approach_from`` and ends in the cycle's first state
     (position, velocity and acceleration), so the technique starts in motion if the cycle
     does. A periodic cycle (last state equal to its first) chains directly; otherwise a
     short Ruckig transition joins one cycle's end to the next one's start. The retract goes
     from the cycle's last state to rest at ``retract_to`` (default: ``approach_from``).
+
+    Near the body (with ``robot``): the approach is a move at ``move_limits`` to rest at a
+    standoff pose, ``standoff`` [m] above the skin along the surface normal over the
+    cycle's first tool pose (orientation kept; IK from the cycle's first configuration),
+    then a descent to the cycle's first state with the limits time-scaled until the tool
+    speed (Pinocchio frame Jacobian, every sample) is at most ``(1 - speed_margin)
+    near_speed``. The retract mirrors it (slow ascent to the standoff over the cycle's last
+    pose, then the move home); transitions between cycles are slowed the same way, and the
+    fast moves too wherever they come within ``near_distance`` of the skin. A periodic
+    cycle whose first state forces a fast tool near the skin (the
+    beat starts at the strike's bottom with nearly full joint acceleration: ~0.3 m/s just
+    before it however slow the rest is) is started at its sample farthest from the skin
+    instead (``meta["session"]["near_body"]["cycle_start_sample"]``). Without
+    ``robot`` (the old behaviour) the approach and retract are single time-optimal moves
+    at ``move_limits``, which near the patient can be far faster than the near-body limit
+    (0.68 m/s for the default press).
 
     Args:
         approach_from: Home positions (n,) [rad] (e.g. ``robot.q_home``), at rest.
@@ -47,16 +91,33 @@ def session(
             ``limits``. Must not exceed ``limits``, and the cycle's first and last states
             must lie within them.
         check: Check the result against ``limits`` and raise on a violation.
+        robot: The robot (Pinocchio model, for the tool's speed and the standoff IK);
+            None: no near-body speed limit (see above).
+        scene: The scene (skin surface, robot base) for the clearances and the surface
+            normal; None: the tool's -z axis is the normal and clearances are heights
+            above the cycle's first / last tool pose.
+        tool: Tool frame; default ``cycle.meta["tool"]``.
+        standoff: Clearance of the standoff pose [m] (> ``near_distance`` keeps the fast
+            moves out of the near-body zone).
+        near_speed: Tool speed limit near the body [m/s] (safety's ``max_tool_speed``).
+        near_distance: Clearance below which the tool is near the body [m].
+        speed_margin: Fraction of ``near_speed`` kept as margin by the slow moves [-].
 
     Returns:
         A :class:`Trajectory` with phases ``approach``, the cycle's labels (repeated),
         ``transition`` (only for a non-periodic cycle) and ``retract``; ``f_d`` is 0 outside
         the cycles. ``meta`` is the cycle's plus ``meta["session"]`` (durations [s],
-        ``n_cycles``, ``periodic``).
+        ``n_cycles``, ``periodic``; with ``robot``, ``near_body``: the standoff, each
+        leg's duration [s], time scale [-], peak tool speed [m/s] and ``ok``, the
+        cycle's start sample, and ``ok`` for all moves; a move that cannot keep the
+        limit is logged and left to :func:`~massage_opt.control.safety.check_plan`).
 
     Raises:
-        InvalidInput: Bad arguments (period different from the cycle's, n_cycles < 1...).
-        LimitViolation: With ``check``, the joined trajectory breaks a limit.
+        InvalidInput: Bad arguments (period different from the cycle's, n_cycles < 1...),
+            or a standoff the arm reaches only on another branch.
+        UnreachablePose: No IK solution for the standoff pose.
+        LimitViolation: With ``check``, the joined trajectory breaks a limit; or no
+            slowing keeps the tool below the near-body speed.
     """
     if not isinstance(cycle, Trajectory):
         raise InvalidInput("cycle", type(cycle).__name__, "a Trajectory (e.g. from retime())")
@@ -79,25 +140,77 @@ def session(
             )
     home = finite_array("approach_from", approach_from, (limits.n,))
     end = home if retract_to is None else finite_array("retract_to", retract_to, (limits.n,))
+    frame = None
+    if robot is not None:
+        frame = _tool_frame(robot, scene, tool, cycle)
+        positive("standoff", standoff)
+        positive("near_speed", near_speed)
+        positive("near_distance", near_distance)
+        margin = positive("speed_margin", speed_margin, allow_zero=True)
+        if margin >= 1.0:
+            raise InvalidInput("speed_margin", speed_margin, "a fraction in [0, 1)")
     first = JointState(cycle.q[0], cycle.dq[0], cycle.ddq[0])
     last = JointState(cycle.q[-1], cycle.dq[-1], cycle.ddq[-1])
     periodic = all(
         float(np.max(np.abs(a - b))) <= _CHAIN_TOL for a, b in zip(first, last, strict=True)
     )
     cycle_meta = dict(cycle.meta)
+    rest = JointState(home, np.zeros(limits.n), np.zeros(limits.n))
+    rest_end = JointState(end, np.zeros(limits.n), np.zeros(limits.n))
 
-    approach = point_to_point(home, first, moves, period, phase="approach")
-    parts = [approach]
+    near_info: dict[str, Any] | None = None
     transition = None
-    if not periodic and n_cycles > 1:
-        transition = point_to_point(
-            last, first, moves, period, phase="transition", min_duration=period
+    if frame is None:
+        approach = point_to_point(rest, first, moves, period, phase="approach")
+        retract = point_to_point(last, rest_end, moves, period, phase="retract")
+        if not periodic and n_cycles > 1:
+            transition = point_to_point(
+                last, first, moves, period, phase="transition", min_duration=period
+            )
+    else:
+        slow = near_speed * (1.0 - speed_margin)
+        legs = _NearBody(frame, moves, period, standoff, slow, near_distance)
+        approach, retract, transition, moves_info = legs.session_moves(
+            first, last, rest, rest_end, periodic, n_cycles
         )
+        start = 0
+        if periodic and not moves_info["ok"]:
+            # The cycle's first state forces a fast tool near the skin (a beat starts at
+            # the strike's bottom with nearly full joint acceleration: reaching it takes
+            # ~0.3 m/s however slow the rest is). A periodic cycle may start anywhere:
+            # start it where the tool is farthest from the body (the beat's top).
+            start = legs.farthest_sample(cycle)
+            if start not in (0, cycle.n_samples - 1):
+                cycle = _rotate(cycle, start)
+                first = JointState(cycle.q[0], cycle.dq[0], cycle.ddq[0])
+                last = JointState(cycle.q[-1], cycle.dq[-1], cycle.ddq[-1])
+                approach, retract, transition, moves_info = legs.session_moves(
+                    first, last, rest, rest_end, True, n_cycles
+                )
+            else:
+                start = 0
+        near_info = {
+            "tool": frame.frame,
+            "max_speed": float(near_speed),
+            "target_speed": float(slow),
+            "near_distance": float(near_distance),
+            "standoff": float(standoff),
+            "scene": scene is not None,
+            "cycle_start_sample": int(start),
+            "cycle_start_time": float(start * period),
+            **moves_info,
+        }
+        if not moves_info["ok"]:
+            log.warning(
+                "the session's moves exceed the near-body tool speed %.3f m/s: the cycle's "
+                "start or end state forces it (meta['session']['near_body'] has the peaks)",
+                slow,
+            )
+    parts = [approach]
     for i in range(int(n_cycles)):
         if i and transition is not None:
             parts.append(transition)
         parts.append(cycle)
-    retract = point_to_point(last, end, moves, period, phase="retract")
     parts.append(retract)
     meta = {
         **cycle_meta,
@@ -111,6 +224,8 @@ def session(
             "home": home.tolist(),
         },
     }
+    if near_info is not None:
+        meta["session"]["near_body"] = near_info
     out = concatenate(parts, meta=meta)
     if check:
         jerk = bool(cycle.meta.get("timing", {}).get("jerk_limited", True))
@@ -120,4 +235,130 @@ def session(
     return out
 
 
-__all__ = ["session"]
+def _tool_frame(robot: Any, scene: Any, tool: str | None, cycle: Trajectory) -> ToolFrame:
+    name = tool or cycle.meta.get("tool") or cycle.meta.get("tool_frame")
+    if not name:
+        raise InvalidInput("tool", None, "the tool frame (or a cycle with meta['tool'])")
+    nq = getattr(getattr(robot, "model", None), "nq", None)
+    if nq != cycle.n_joints:
+        raise InvalidInput(
+            "robot", getattr(robot, "name", robot), f"a robot of {cycle.n_joints} joints"
+        )
+    return ToolFrame(robot, str(name), scene)
+
+
+def _rotate(cycle: Trajectory, start: int) -> Trajectory:
+    """The periodic ``cycle`` started at sample ``start`` (its last sample is its first)."""
+    idx = np.r_[np.arange(start, cycle.n_samples), np.arange(1, start + 1)]
+    return Trajectory(
+        t=np.arange(len(idx)) * cycle.period,
+        q=cycle.q[idx],
+        dq=cycle.dq[idx],
+        ddq=cycle.ddq[idx],
+        f_d=cycle.f_d[idx],
+        phase=cycle.phase[idx],
+        period=cycle.period,
+        joint_names=cycle.joint_names,
+        meta=dict(cycle.meta),
+    )
+
+
+class _NearBody:
+    """The approach and retract legs of a session, near-body speed limited."""
+
+    def __init__(
+        self, frame: ToolFrame, moves: JointLimits, period: float, standoff: float,
+        speed: float, near_distance: float,
+    ) -> None:  # fmt: skip
+        self.frame, self.moves, self.period = frame, moves, period
+        self.standoff, self.speed, self.near_distance = standoff, speed, near_distance
+
+    def _near(self, reference: np.ndarray):
+        def mask(move: Trajectory) -> np.ndarray:
+            points = self.frame.positions(move)
+            return self.frame.clearances(points, reference) < self.near_distance
+
+        return mask
+
+    def _standoff(self, state: JointState) -> tuple[JointState | None, float]:
+        q, lift = standoff_configuration(self.frame, state.q, self.standoff)
+        if lift == 0.0:
+            return None, 0.0
+        n = len(q)
+        return JointState(q, np.zeros(n), np.zeros(n)), lift
+
+    def session_moves(
+        self, first: JointState, last: JointState, rest: JointState, rest_end: JointState,
+        periodic: bool, n_cycles: int,
+    ) -> tuple[Trajectory, Trajectory, Trajectory | None, dict[str, Any]]:  # fmt: skip
+        """Approach, retract and (non-periodic cycle) transition, with their diagnostics."""
+        approach, info_a = self.approach(rest, first)
+        retract, info_r = self.retract(last, rest_end)
+        info: dict[str, Any] = {"approach": info_a, "retract": info_r}
+        transition = None
+        if not periodic and n_cycles > 1:
+            transition, info["transition"] = speed_limited_move(
+                last, first, self.moves, self.period, self.frame, self.speed,
+                phase="transition", min_duration=self.period, strict=False,
+            )  # fmt: skip
+        legs = [info_a.get("move"), info_a.get("slow"), info_r.get("move"), info_r.get("slow")]
+        legs.append(info.get("transition"))
+        info["ok"] = all(leg["ok"] for leg in legs if leg is not None)
+        return approach, retract, transition, info
+
+    def farthest_sample(self, cycle: Trajectory) -> int:
+        """Index of the cycle sample whose tool point is farthest from the skin."""
+        points = self.frame.positions(cycle)
+        return int(np.argmax(self.frame.clearances(points, cycle.q[0])))
+
+    def approach(self, rest: JointState, first: JointState) -> tuple[Trajectory, dict]:
+        """Home -> standoff (full limits) -> the cycle's first state (slow)."""
+        above, lift = self._standoff(first)
+        goal = first if above is None else above
+        fast, info_fast = speed_limited_move(
+            rest, goal, self.moves, self.period, self.frame, self.speed,
+            near=self._near(first.q), phase="approach", strict=False,
+        )  # fmt: skip
+        info = {"lift": lift, "move": info_fast}
+        if above is None:
+            return fast, info
+        slow, info["slow"] = speed_limited_move(
+            above,
+            first,
+            self.moves,
+            self.period,
+            self.frame,
+            self.speed,
+            phase="approach",
+            strict=False,
+        )
+        return concatenate([fast, slow]), info
+
+    def retract(self, last: JointState, rest: JointState) -> tuple[Trajectory, dict]:
+        """The cycle's last state -> standoff (slow) -> home (full limits)."""
+        above, lift = self._standoff(last)
+        info: dict[str, Any] = {"lift": lift}
+        parts = []
+        start = last
+        if above is not None:
+            slow, info["slow"] = speed_limited_move(
+                last,
+                above,
+                self.moves,
+                self.period,
+                self.frame,
+                self.speed,
+                phase="retract",
+                strict=False,
+            )
+            parts.append(slow)
+            start = above
+        fast, info["move"] = speed_limited_move(
+            start, rest, self.moves, self.period, self.frame, self.speed,
+            near=self._near(last.q), phase="retract", strict=False,
+        )  # fmt: skip
+        parts.append(fast)
+        return concatenate(parts) if len(parts) > 1 else fast, info
+
+
+__all__ = ["STANDOFF", "session"]
