@@ -418,7 +418,23 @@ def plan(
     meta["used"] = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
     result = _make_plan(ocp, sol, meta, time.perf_counter() - t0)
     result.meta["safety"] = _check_safety(result, safety_limits, scene, robot)
+    result.meta["time_optimal_period"] = _time_optimal_period(result.q, robot.limits)
     return result
+
+
+def _time_optimal_period(q: np.ndarray, limits: Any) -> float | None:
+    """TOPPRA's rest-to-rest time-optimal duration [s] of the cycle's geometric path (holds
+    removed: they are timing, not geometry), i.e. how fast the arm could trace this motion
+    at all; ``None`` if TOPPRA cannot parameterize it."""
+    from .errors import MassageOptError
+    from .timing import min_duration
+
+    keep = np.r_[True, np.linalg.norm(np.diff(q, axis=0), axis=1) > 1e-6]
+    try:
+        return float(min_duration(q[keep], limits))
+    except MassageOptError as exc:
+        logger.info("no time-optimal bound for this path: %s", exc)
+        return None
 
 
 def _check_safety(result: Plan, limits: Any, scene: Any, robot: Any) -> dict[str, Any]:

@@ -293,3 +293,17 @@ def test_beat_session_starts_at_the_top_of_the_stroke(robot, scene, beat_nearest
     report = check_plan(full, SafetyLimits.from_scene(scene), scene, robot)
     assert report.speed_margin >= 0.0
     assert full.check(robot.limits, tol=1e-6).ok
+
+
+@pytest.mark.parametrize("technique", ["press", "push", "vibrate"])
+def test_plan_reports_the_time_optimal_bound(plans, robot, technique):
+    """TOPPRA's rest-to-rest optimum of the cycle's path is below the planned period (the
+    expert's timing), and a retiming of that path can never be faster than it."""
+    from massage_opt.timing import retime
+
+    p = plans[technique]
+    bound = p.meta["time_optimal_period"]
+    assert bound is not None and 0 < bound < p.period
+    if technique == "push":  # a stroke without holds: the retimed path is no faster
+        fastest = retime(p.q, robot.limits, method="toppra")
+        assert fastest.duration >= bound - 1e-9

@@ -103,4 +103,10 @@ def run(args: argparse.Namespace) -> int:
         f"{result.solve_time * 1e3:.0f} ms), period {result.period:.3f} s, max violation "
         f"{result.max_violation:.2g}{note} -> {out} ({what})"
     )
+    bound = result.meta.get("time_optimal_period")
+    if bound is not None:
+        print(
+            f"  time-optimal bound of this path (TOPPRA, rest to rest): {bound:.3f} s "
+            f"(the planned period is {result.period / bound:.2f}x that)"
+        )
     return 0
