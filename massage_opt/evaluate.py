@@ -28,7 +28,6 @@ dynamics, sensing), and the reason gives the desired force's value for compariso
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -36,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import jsonable
 from .analysis.compare import DEFAULT_RULE, Comparison, ToleranceRule, compare
 from .analysis.features import FEATURE_NAMES, FEATURE_UNITS, Features, features
 from .errors import InvalidInput
@@ -102,7 +102,7 @@ class TechniqueEvaluation:
             "paper_robot": self.paper_robot.to_dict(),
             "tracking": {k: asdict(v) for k, v in self.tracking.items()},
             "reasons": dict(self.reasons),
-            "meta": _jsonable(self.meta),
+            "meta": jsonable(self.meta),
         }
 
 
@@ -175,20 +175,6 @@ class Evaluation:
             "total": self.total,
             "techniques": {k: v.to_dict() for k, v in self.techniques.items()},
         }
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ._io import write_text_atomic
+from ._io import jsonable, write_text_atomic
 from .errors import InvalidInput, UnknownTechnique
 
 log = logging.getLogger(__name__)
@@ -288,9 +288,7 @@ def safety_summary(safety: dict[str, list[dict[str, Any]]], watchdog: bool = Tru
 
 
 def _clean(value: Any) -> Any:
-    from .evaluate import _jsonable
-
-    return _jsonable(value)
+    return jsonable(value)
 
 
 __all__ = ["DEFAULT_OUT", "TECHNIQUES", "ReproduceResult", "reproduce", "safety_summary"]

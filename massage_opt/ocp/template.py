@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import jsonable
 from ..body import Scene
 from ..problem import Problem
 
@@ -84,22 +85,8 @@ class CycleForce:
             "window": list(self.window) if self.window else None,
             "time_scale": self.time_scale,
             "profile_period": float(getattr(self.profile, "period", 0.0)),
-            "profile_params": _jsonable(params),
+            "profile_params": jsonable(params),
         }
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, (int, float, str, bool)) or value is None:
-        return value
-    return str(value)
 
 
 @dataclass(frozen=True)

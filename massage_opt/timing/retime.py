@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import logging
-import math
 from typing import Any
 
 import numpy as np
 from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
 
+from .._io import jsonable
 from .._validate import positive
 from ..errors import InvalidInput
 from ..limits import JointLimits
@@ -257,22 +257,4 @@ def reference(path: JointPath, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return spl(tau), spl(tau, 1), spl(tau, 2)
 
 
-def jsonable(value: Any) -> Any:
-    """A JSON-serializable copy of ``value`` (numpy scalars/arrays become numbers/lists,
-    unknown objects their ``str``)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if value is None or isinstance(value, (bool, int, str)):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else str(value)
-    return str(value)
-
-
-__all__ = ["CHECK_TOL", "METHODS", "jsonable", "reference", "retime"]
+__all__ = ["CHECK_TOL", "METHODS", "reference", "retime"]
