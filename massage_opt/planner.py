@@ -429,9 +429,8 @@ def _time_optimal_period(q: np.ndarray, limits: Any) -> float | None:
     from .errors import MassageOptError
     from .timing import min_duration
 
-    keep = np.r_[True, np.linalg.norm(np.diff(q, axis=0), axis=1) > 1e-6]
     try:
-        return float(min_duration(q[keep], limits))
+        return float(min_duration(q, limits))
     except MassageOptError as exc:
         logger.info("no time-optimal bound for this path: %s", exc)
         return None

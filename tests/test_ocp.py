@@ -304,6 +304,6 @@ def test_plan_reports_the_time_optimal_bound(plans, robot, technique):
     p = plans[technique]
     bound = p.meta["time_optimal_period"]
     assert bound is not None and 0 < bound < p.period
-    if technique == "push":  # a stroke without holds: the retimed path is no faster
-        fastest = retime(p.q, robot.limits, method="toppra")
-        assert fastest.duration >= bound - 1e-9
+    fastest = retime(p, robot.limits, method="toppra")  # holds collapse: geometry only
+    assert fastest.duration >= bound - 1e-9
+    assert np.allclose(fastest.q[[0, -1]], p.q[[0, -1]], atol=1e-9)  # endpoints exact

@@ -632,3 +632,20 @@ def test_session_keeps_the_near_body_speed_limit(arm_cycle):
     check_plan(plain, safety, scene, robot)
     with pytest.raises(InvalidInput, match="standoff"):
         session(robot.q_home, cycle, 1, limits, robot=robot, standoff=-0.1)
+
+
+def test_toppra_retimes_a_path_with_holds():
+    """A timed path that holds still (a press at its peak) has no geometry to parameterize
+    over the hold; TOPPRA retiming collapses the hold and keeps the endpoints exact."""
+    limits = JointLimits([-3] * 3, [3] * 3, 3.0, 10.0, 100.0)
+    t = np.linspace(0.0, 3.0, 31)
+    stroke = np.clip(np.sin(np.pi * t / 3.0) * 1.5, 0.0, 1.0)  # rises, holds at 1, falls
+    q = np.outer(stroke, [0.3, -0.2, 0.1]) + 1e-9 * np.sin(40 * t)[:, None]  # solver wobble
+    path = JointPath(q=q, t=t)
+    collapsed = path.without_holds()
+    assert collapsed.n_points < path.n_points and not collapsed.timed
+    assert np.array_equal(collapsed.q[[0, -1]], q[[0, -1]])
+    traj = retime(path, limits, method="toppra")
+    assert traj.check(limits).ok
+    assert np.allclose(traj.q[[0, -1]], q[[0, -1]], atol=1e-9)
+    assert traj.duration >= min_duration(path, limits) - 1e-9

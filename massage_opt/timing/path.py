@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -99,6 +99,34 @@ class JointPath:
     def timed(self) -> bool:
         """True when the path carries knot times ``t``."""
         return self.t is not None
+
+    def without_holds(self, tol: float = 1e-6) -> JointPath:
+        """The same geometric path with each hold (a run of waypoints within ``tol`` [rad]
+        of each other; an optimizer's hold wobbles by ~1e-8) collapsed to one waypoint,
+        knot times dropped.
+
+        TOPPRA parameterizes geometry: over a stretch of the parameter where the path does
+        not move it has nothing to parameterize (FailUncontrollable), and a time-optimal
+        retiming discards a hold's timing anyway. The endpoints stay exact.
+        """
+        keep = np.zeros(self.n_points, dtype=bool)
+        last = self.q[0]
+        keep[0] = True
+        for i in range(1, self.n_points):  # against the last kept point: no creeping drift
+            if np.linalg.norm(self.q[i] - last) > tol:
+                keep[i], last = True, self.q[i]
+        if not keep[-1]:  # the path ends in a hold: keep its exact last point instead
+            keep[np.flatnonzero(keep)[-1]] = False
+            keep[-1] = True
+        return replace(
+            self,
+            q=self.q[keep],
+            s=self.s[keep],
+            f_d=None if self.f_d is None else self.f_d[keep],
+            t=None,
+            dq=None,
+            ddq=None,
+        )
 
     def force(self, s: np.ndarray) -> np.ndarray:
         """Desired force [N] at path parameters ``s`` (linear interpolation; 0 if none)."""

@@ -105,7 +105,7 @@ def retime(
     meta = jsonable(path.meta)
     if method == "toppra":
         traj, jerk_limited = _toppra(
-            path,
+            path.without_holds(),
             limits,
             period,
             duration,

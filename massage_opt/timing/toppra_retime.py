@@ -597,7 +597,7 @@ def min_duration(
         tool_speed: Optional tool-speed limit.
         n_grid: TOPPRA grid points.
     """
-    path = as_path(path_or_plan, limits.n)
+    path = as_path(path_or_plan, limits.n).without_holds()
     return parameterize(path, limits, tool_speed=tool_speed, n_grid=n_grid).duration
 
 
