@@ -17,6 +17,7 @@ import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import cast
 
 from ._io import write_text_atomic
 from .errors import FileFormatError, UnknownName
@@ -64,12 +65,13 @@ def mount_hand(
     """
     arm = _parse(arm_urdf)
     hand = _parse(hand_urdf)
-    arm_links = {link.get("name") for link in arm.findall("link")}
+    arm_links = cast("set[str]", {link.get("name") for link in arm.findall("link")})
     for name in (flange_link, *drop_links):
         if name not in arm_links:
             raise UnknownName("link", name, arm_links)
     _drop_subtrees(arm, set(drop_links))
-    clash = arm_links & ({link.get("name") for link in hand.findall("link")} | {FLANGE_LINK})
+    hand_links = cast("set[str]", {link.get("name") for link in hand.findall("link")})
+    clash = arm_links & (hand_links | {FLANGE_LINK})
     if clash:
         raise FileFormatError(hand_urdf, f"link names also used by the arm: {sorted(clash)}")
 
@@ -117,9 +119,11 @@ def _parse(path: str | os.PathLike[str]) -> ET.Element:
 
 
 def _root_link(robot: ET.Element, path: str | os.PathLike[str]) -> str:
-    children = {j.find("child").get("link") for j in robot.findall("joint")}
+    children = {cast(ET.Element, j.find("child")).get("link") for j in robot.findall("joint")}
     roots = [
-        link.get("name") for link in robot.findall("link") if link.get("name") not in children
+        cast(str, link.get("name"))
+        for link in robot.findall("link")
+        if link.get("name") not in children
     ]
     if len(roots) != 1:
         raise FileFormatError(path, f"expected one root link, found {roots}")
@@ -129,26 +133,29 @@ def _root_link(robot: ET.Element, path: str | os.PathLike[str]) -> str:
 def _drop_subtrees(robot: ET.Element, names: set[str]) -> None:
     """Remove the links in ``names``, their descendants, and the joints leading to them."""
     joints = robot.findall("joint")
-    dropped = set(names)
+    dropped: set[str | None] = set(names)
     grew = True
     while grew:  # close over descendants
         grew = False
         for joint in joints:
-            parent, child = joint.find("parent").get("link"), joint.find("child").get("link")
+            parent = cast(ET.Element, joint.find("parent")).get("link")
+            child = cast(ET.Element, joint.find("child")).get("link")
             if parent in dropped and child not in dropped:
                 dropped.add(child)
                 grew = True
     for joint in joints:
-        if joint.find("child").get("link") in dropped:
+        if cast(ET.Element, joint.find("child")).get("link") in dropped:
             robot.remove(joint)
     for link in robot.findall("link"):
         if link.get("name") in dropped:
             robot.remove(link)
     # transmissions and gazebo tags of dropped joints/links would dangle
-    dropped_joints = {j.get("name") for j in joints if j.find("child").get("link") in dropped}
+    dropped_joints = {
+        j.get("name") for j in joints if cast(ET.Element, j.find("child")).get("link") in dropped
+    }
     for trans in robot.findall("transmission"):
-        joint = trans.find("joint")
-        if joint is not None and joint.get("name") in dropped_joints:
+        trans_joint = trans.find("joint")
+        if trans_joint is not None and trans_joint.get("name") in dropped_joints:
             robot.remove(trans)
 
 
@@ -172,7 +179,7 @@ def _resolve_meshes(robot: ET.Element, base: Path, package_dirs: list[Path]) -> 
 def _pybullet_visuals(robot: ET.Element) -> None:
     for link in robot.findall("link"):
         collision_meshes = [
-            m.get("filename")
+            m.get("filename", "")
             for m in link.iterfind("collision/geometry/mesh")
             if m.get("filename", "").lower().endswith(_PYBULLET_MESHES)
         ]

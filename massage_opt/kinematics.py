@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -145,7 +146,8 @@ class CasadiKinematics:
             raise ConfigurationError(
                 "q", f"expression of shape {q.shape}", f"shape ({self.nq}, 1)"
             )
-        poses = [(ca.DM.zeros(3, 1), ca.DM.eye(3))]
+        # DM for numbers, SX/MX for symbols: the type follows q
+        poses: list[tuple[Any, ...]] = [(ca.DM.zeros(3, 1), ca.DM.eye(3))]
         for kind, axis, parent, iq, rot, trans in self._joints:
             p_parent, r_parent = poses[parent]
             r = ca.mtimes(r_parent, ca.DM(rot))

@@ -19,7 +19,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -147,7 +147,9 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
     if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
         raise FileFormatError(p, f"not a plan file (format must be {PLAN_FORMAT!r})")
     try:
-        kw = {name: np.asarray(data[name], dtype=float) for name in _ARRAYS if name != "contact"}
+        kw: dict[str, Any] = {
+            name: np.asarray(data[name], dtype=float) for name in _ARRAYS if name != "contact"
+        }
         kw["contact"] = np.asarray(data["contact"], dtype=bool)
         kw.update({name: data[name] for name in _SCALARS})
         kw["period"] = float(kw["period"])
@@ -187,7 +189,8 @@ def _resolve_problem(technique_or_problem: Any) -> Problem:
     if isinstance(technique_or_problem, Problem):
         return technique_or_problem
     if isinstance(technique_or_problem, (str, os.PathLike)):
-        return load_problem(technique_or_problem)
+        # load_problem takes str() of it, as typed for str | Path
+        return load_problem(cast("str | Path", technique_or_problem))
     raise InvalidInput(
         "technique_or_problem", technique_or_problem,
         "a technique name, a problem file path or a Problem",

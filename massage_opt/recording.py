@@ -33,6 +33,7 @@ import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -158,9 +159,9 @@ def load_recording(path: str | os.PathLike[str]) -> Recording:
         if not line:
             continue
         if header is None and line.startswith("#"):
-            key, _, value = line.lstrip("#").partition(":")
+            key, _, entry = line.lstrip("#").partition(":")
             if _:
-                meta[key.strip().lower()] = value.strip()
+                meta[key.strip().lower()] = entry.strip()
             continue
         if header is None:
             sep = next((s for s in (",", "\t", ";") if s in line), ",")
@@ -181,6 +182,7 @@ def load_recording(path: str | os.PathLike[str]) -> Recording:
                 path,
                 f"missing {what}; the header has columns {header} (expected 'time_s,force_N')",
             )
+    time_col, force_col = cast(int, time_col), cast(int, force_col)  # both found above
     if not rows:
         raise FileFormatError(path, "no data rows after the header")
     if len(rows) < 2:

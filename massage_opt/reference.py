@@ -58,7 +58,11 @@ class FeatureRow:
         return {name: float(values[name]) for name in FEATURE_NAMES}
 
 
-def _table(source: str, columns: dict[str, tuple[float, ...]]) -> Mapping[str, FeatureRow]:
+# One table column: the seven features in FEATURE_NAMES order.
+_Column = tuple[float, float, float, float, float, float, float]
+
+
+def _table(source: str, columns: dict[str, _Column]) -> Mapping[str, FeatureRow]:
     rows = {name: FeatureRow(*values, source=source) for name, values in columns.items()}
     return MappingProxyType(rows)
 

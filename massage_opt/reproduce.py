@@ -185,7 +185,7 @@ def reproduce(
         if quick:
             cycles = max(QUICK_CYCLES, int(-(-QUICK_TIME // cycle.duration)))
 
-        def report(t: float, t_end: float, name: str = name) -> None:
+        def sim_progress(t: float, t_end: float, name: str = name) -> None:
             say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
 
         t2 = time.perf_counter()
@@ -195,7 +195,7 @@ def reproduce(
             scene=scene,
             cycles=cycles,
             min_time=min_time,
-            progress=report,
+            progress=sim_progress,
             watchdog=default_watchdog(robot, scene, cycle) if watchdog else None,
         )
         times["simulate"] = time.perf_counter() - t2

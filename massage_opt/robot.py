@@ -16,6 +16,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -246,11 +247,12 @@ def _limit(name: str, value, default, n: int) -> np.ndarray:
 @functools.cache
 def _movable_joints(path: Path) -> tuple[str, ...]:
     root = ET.parse(path).getroot()
-    return tuple(sorted(j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"))
+    names = (cast(str, j.get("name")) for j in root.findall("joint") if j.get("type") != "fixed")
+    return tuple(sorted(names))
 
 
 def _cache_dir(cache_dir: str | os.PathLike[str] | None) -> Path:
-    candidates = [cache_dir] if cache_dir is not None else []
+    candidates: list[str | os.PathLike[str] | None] = [cache_dir] if cache_dir is not None else []
     candidates += [os.environ.get("MASSAGE_OPT_CACHE"), Path.home() / ".cache" / "massage_opt"]
     for c in candidates:
         if c is None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from .._io import atomic_path
 from ..errors import InvalidInput
@@ -67,7 +67,7 @@ def plot_recordings(
         ax_s.plot(spec.frequency[keep], spec.amplitude[keep], lw=0.9)
         ax_s.axvline(spec.peak, color="C1", ls="--", lw=0.9, label=f"peak {spec.peak:.3g} Hz")
         if reference is not None and rec.technique in reference:
-            ref = reference[rec.technique]
+            ref = reference[cast(str, rec.technique)]  # a key of reference: a str
             f_ref = ref["frequency"] if isinstance(ref, Mapping) else ref.frequency
             ax_s.axvline(f_ref, color="C2", ls=":", lw=1.2, label=f"reference {f_ref:.3g} Hz")
         ax_s.set(xlabel="frequency [Hz]", ylabel="amplitude [N]", title=f"{tag}: spectrum")

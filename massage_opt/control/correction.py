@@ -66,7 +66,7 @@ class BeatCorrection:
         self._in_contact = False
         self._peak_d = 0.0
         self._peak_m = 0.0
-        self._ramp_t0 = None
+        self._ramp_t0: float | None = None
         self._ramp_from = 0.0
         self._ramp_length = 0.2
 

@@ -82,7 +82,7 @@ from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -431,6 +431,7 @@ def check_plan(
                 if worst_force is None or ratio > worst_force[0]:
                     worst_force = (ratio, name or "outside every region", limit, force, where)
             else:
+                assert name is not None  # outside every region the limit is 0 < force
                 peak_force[name] = max(peak_force.get(name, 0.0), force)
                 f_margin = min(f_margin, limit - force)
         if clearance < limits.near_distance:
@@ -666,7 +667,7 @@ class Watchdog:
             return [("command_nan", {"joint": int(np.flatnonzero(~np.isfinite(q))[0])})]
         if self.tripped:
             return []
-        out = []
+        out: list[tuple[str, dict[str, Any]]] = []
         if np.all(np.isfinite(q0)):
             step = np.abs(q - q0)
             allowed = self.joint_limits.velocity * self.period * (1.0 + self.jump_tolerance)
@@ -710,7 +711,7 @@ class Watchdog:
             self._t0 = t
         # No sample yet: the age counts from the first check (start-up grace).
         valid = stamp is not None and math.isfinite(stamp)
-        age = t - stamp if valid else t - self._t0
+        age = t - cast(float, stamp) if valid else t - self._t0  # valid: stamp is a float
         if age > self.sensor_timeout or (stamp is not None and not valid):
             out.append(("sensor_timeout", {"age": age, "max": self.sensor_timeout}))
         value = raw if inp.sensor_value is None else np.asarray(inp.sensor_value, float).ravel()
@@ -744,14 +745,14 @@ class Watchdog:
         if (
             same
             and (inp.contact_expected or abs(force) > self.contact_threshold)
-            and t - self._value_since > self.frozen_time
+            and t - cast(float, self._value_since) > self.frozen_time  # set when not same
         ):
             out.append(("sensor_frozen", {"value": force, "since": self._value_since}))
 
         # Rate: least-squares slope over the last three *new* samples (20 ms at 100 Hz; the
         # sensor is slower than the loop), so one outlier sample does not read as a ramp.
-        if valid and (not self._samples or stamp > self._samples[-1][0]):
-            self._samples.append((stamp, force))
+        if valid and (not self._samples or cast(float, stamp) > self._samples[-1][0]):
+            self._samples.append((cast(float, stamp), force))
             if len(self._samples) >= 2:
                 ts = np.array([s for s, _ in self._samples])
                 fs = np.array([f for _, f in self._samples])

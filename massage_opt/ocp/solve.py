@@ -6,14 +6,14 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
 
 from ..errors import SolverFailure, UnknownName
 from .build import OCP, initial_guess
-from .constraints import Samples
+from .constraints import Samples, TemplateOrientation, TemplatePosition
 
 logger = logging.getLogger(__name__)
 
@@ -276,9 +276,11 @@ def check_solution(ocp: OCP, sol: OCPSolution, refine: int = 8) -> dict[str, flo
     sol.violations = violations
     sol.max_violation = float(max(violations.values()))
     by_name = {con.name: con for con in ocp.constraints}
+    position = cast(TemplatePosition, by_name["template_position"])
+    orientation = cast(TemplateOrientation, by_name["template_orientation"])
     sol.template_error = {
-        "position": float(np.max(by_name["template_position"].deviation(samples))),
-        "orientation": float(np.max(by_name["template_orientation"].deviation(samples))),
+        "position": float(np.max(position.deviation(samples))),
+        "orientation": float(np.max(orientation.deviation(samples))),
     }
     manip = []
     for qi in q[::refine]:

@@ -632,7 +632,7 @@ def correction_limits(limits: Any, traj: Any, floor: float = 0.1, span: float = 
     """
     from ..limits import JointLimits
 
-    def room(limit: np.ndarray, used: np.ndarray) -> np.ndarray:
+    def room(limit: np.ndarray, used: np.ndarray | float) -> np.ndarray:
         return np.maximum(limit - used, floor * limit)
 
     # The correction acts where the plan is in contact; the approach and retract (often at

@@ -27,7 +27,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -96,14 +96,15 @@ def _payload_mass(urdf_path, sensor_link: str) -> float:
 
     root = ET.parse(str(urdf_path)).getroot()
     children: dict[str, list[str]] = {}
+    # a URDF <joint> has <parent link=...> and <child link=...>, a <mass> its value
     for joint in root.iter("joint"):
-        children.setdefault(joint.find("parent").get("link"), []).append(
-            joint.find("child").get("link")
-        )
+        children.setdefault(
+            cast(str, cast(ET.Element, joint.find("parent")).get("link")), []
+        ).append(cast(str, cast(ET.Element, joint.find("child")).get("link")))
     mass = {}
     for link in root.iter("link"):
         m = link.find("inertial/mass")
-        mass[link.get("name")] = float(m.get("value")) if m is not None else 0.0
+        mass[link.get("name")] = float(cast(str, m.get("value"))) if m is not None else 0.0
     total, stack = 0.0, [sensor_link]
     while stack:
         name = stack.pop()
@@ -381,6 +382,7 @@ class World:
         target = fade * a * math.sin(w * tv)
         rate = fade * a * w * math.cos(w * tv)
         if not self._vib_on:  # d(fade)/dt of the raised cosine
+            assert self._vib_off_at is not None  # off with fade > 0: fading out since then
             s = (t - self._vib_off_at) * self._vib_frequency
             dfade = -0.5 * math.pi * self._vib_frequency * math.sin(math.pi * s)
             rate += dfade * a * math.sin(w * tv)

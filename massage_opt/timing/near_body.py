@@ -248,6 +248,8 @@ def speed_limited_move(
         # a boundary acceleration forces a speed of about ddq^2 / (2 jerk) just before it:
         # also try the full jerk, which keeps that bump small
         candidates = [scaled, replace(scaled, jerk=limits.jerk)]
+    # the first round, at the given limits, returns, re-raises or sets best
+    assert best is not None
     peak, s, move = best
     where = f"{phase} move (slowed {1 / s:.1f}x; its start or end state sets the speed)"
     if strict:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -121,7 +121,7 @@ class JointPath:
         return replace(
             self,
             q=self.q[keep],
-            s=self.s[keep],
+            s=cast(np.ndarray, self.s)[keep],
             f_d=None if self.f_d is None else self.f_d[keep],
             t=None,
             dq=None,
@@ -133,7 +133,7 @@ class JointPath:
         s = np.asarray(s, dtype=float)
         if self.f_d is None:
             return np.zeros_like(s)
-        return np.interp(s, self.s, self.f_d)
+        return np.interp(s, cast(np.ndarray, self.s), self.f_d)
 
 
 def as_path(path_or_plan: Any, n: int | None = None) -> JointPath:

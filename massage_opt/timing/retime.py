@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
@@ -193,7 +193,8 @@ def _toppra(
 
 
 def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -> Trajectory:
-    t_knots = path.t - path.t[0]
+    t_plan = cast(np.ndarray, path.t)  # only called for a timed path
+    t_knots = t_plan - t_plan[0]
     span = float(t_knots[-1])
     want = span if duration is None else duration
     k = max(int(round(want / period)), 1)
@@ -235,7 +236,8 @@ def reference(path: JointPath, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     """States of a timed plan at plan times ``tau`` [s from its first knot]: quintic Hermite
     through (q, dq, ddq) when given, cubic Hermite with dq, else a cubic spline (periodic
     for a periodic path)."""
-    t = path.t - path.t[0]
+    t_plan = cast(np.ndarray, path.t)  # a timed plan carries t
+    t = t_plan - t_plan[0]
     if path.dq is not None and path.ddq is not None:
         polys = [
             BPoly.from_derivatives(t, np.stack([path.q[:, j], path.dq[:, j], path.ddq[:, j]], 1))

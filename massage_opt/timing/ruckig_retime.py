@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 import ruckig
@@ -445,7 +445,7 @@ def track(
     extra = 0
     at_rest = False
     # Ruckig may report Working on the step that reaches a moving target: compare states
-    while not _same(filt.state, goal):
+    while not _same(cast(JointState, filt.state), goal):  # set by reset()
         if extra * period > max_settle:
             raise SolverFailure("ruckig", "not settled", f"after {max_settle} s of settling")
         gave_up = filt.last_result == ruckig.Result.Finished or extra * period > max_settle / 2

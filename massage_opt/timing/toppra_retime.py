@@ -35,6 +35,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import toppra
@@ -110,10 +111,10 @@ class _Path(toppra.interpolator.AbstractGeometricPath):
     def __init__(self, path: JointPath) -> None:
         chord = float(np.sum(np.linalg.norm(np.diff(path.q, axis=0), axis=1)))
         self.length = max(chord, 1e-6)
-        s = path.s
+        s = cast(np.ndarray, path.s)  # JointPath always sets s
         self.scale = self.length / (s[-1] - s[0])  # d s_internal / d s_user
         self.knots = (s - s[0]) * self.scale
-        if path.dq is not None and path.t is not None and np.allclose(path.s, path.t):
+        if path.dq is not None and path.t is not None and np.allclose(s, path.t):
             # a timed plan: keep its velocities as the path tangents (dq/ds = dq/dt here)
             self.spline = CubicHermiteSpline(self.knots, path.q, path.dq / self.scale)
         elif path.periodic and path.n_points > 3:
@@ -375,7 +376,7 @@ def sample(
     path: JointPath,
     window: float = 0.0,
     stretch: float = 1.0,
-) -> tuple[np.ndarray, ...]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Sample ``param`` at ``period`` [s] over a whole number of periods.
 
     The motion (TOPPRA's duration, plus ``window`` when smoothing with the moving average of
@@ -398,8 +399,9 @@ def sample(
         ddq[0] = ddq[-1] = 0.0
     q[0], q[-1] = path.q[0], path.q[-1]
     dq[0] = dq[-1] = 0.0
-    s_user = path.s[0] + s_int / param.path.scale
-    s_user[0], s_user[-1] = path.s[0], path.s[-1]
+    s_path = cast(np.ndarray, path.s)  # JointPath always sets s
+    s_user = s_path[0] + s_int / param.path.scale
+    s_user[0], s_user[-1] = s_path[0], s_path[-1]
     return t, s_user, q, dq, ddq, r
 
 
@@ -524,7 +526,7 @@ def toppra_samples(
     else:
         param = solve()
     # tightening: re-solve with lower limits / a wider window, then stretch
-    worst: dict[str, float] = {}
+    worst = {}
     stretch = 1.0
     for rounds in range(max_tighten + 1):
         t, s, q, dq, ddq, r = sample(param, period, path, window, stretch)
