@@ -115,6 +115,21 @@ def _parse(path: str | os.PathLike[str]) -> ET.Element:
         raise FileFormatError(path, f"cannot read as URDF: {exc}") from exc
     if root.tag != "robot":
         raise FileFormatError(path, f"root element is <{root.tag}>, expected <robot>")
+    # what the merge relies on, checked once here so a bad file is a FileFormatError
+    for link in root.findall("link"):
+        if not link.get("name"):
+            raise FileFormatError(path, "a <link> has no name")
+    for joint in root.findall("joint"):
+        name = joint.get("name") or "?"
+        for tag in ("parent", "child"):
+            element = joint.find(tag)
+            if element is None or not element.get("link"):
+                raise FileFormatError(path, f"joint {name!r} has no <{tag} link=...>")
+    for mass in root.iter("mass"):
+        try:
+            float(mass.get("value", ""))
+        except ValueError:
+            raise FileFormatError(path, "a <mass> has no numeric value") from None
     return root
 
 

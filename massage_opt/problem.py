@@ -10,12 +10,13 @@ malformed TOML raises :class:`~massage_opt.errors.FileFormatError`.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import FileFormatError, ProblemError
+from .errors import FileFormatError, InvalidInput, ProblemError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -341,14 +342,17 @@ def problem_names() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in PROBLEMS_DIR.glob("*.toml")))
 
 
-def load_problem(name_or_path: str | Path) -> Problem:
+def load_problem(name_or_path: str | os.PathLike[str]) -> Problem:
     """Load and validate a problem: a shipped name (``"beat"``) or a path to a TOML file.
 
     Raises:
         FileFormatError: The file is missing or not valid TOML.
         ProblemError: A key is unknown, missing, of the wrong type or out of range.
     """
-    text = str(name_or_path)
+    try:
+        text = os.fspath(name_or_path)
+    except TypeError as exc:
+        raise InvalidInput("name_or_path", name_or_path, "a problem name or a path") from exc
     path = Path(text)
     if not text.endswith(".toml") and not path.exists():
         path = PROBLEMS_DIR / f"{text}.toml"

@@ -286,3 +286,25 @@ def test_cli_info_prints_the_model_and_the_twin_check(capsys):
         assert word in out
     assert main(["info", "--arm", "kuka"]) == 2
     assert "known: panda, ur5, zu7" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "body, problem",
+    [
+        ('<link name="a"/><link/>', "no name"),
+        (
+            '<link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/>'
+            "</joint>",
+            "no <child",
+        ),
+        ('<link name="a"><inertial><mass value="heavy"/></inertial></link>', "numeric"),
+    ],
+)
+def test_malformed_arm_urdf_is_a_file_format_error(tmp_path, body, problem):
+    from massage_opt.assembly import mount_hand
+    from massage_opt.errors import FileFormatError
+
+    bad = tmp_path / "arm.urdf"
+    bad.write_text(f'<robot name="arm">{body}</robot>')
+    with pytest.raises(FileFormatError, match=problem):
+        mount_hand(bad, "a")

@@ -236,8 +236,9 @@ def reference(path: JointPath, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     """States of a timed plan at plan times ``tau`` [s from its first knot]: quintic Hermite
     through (q, dq, ddq) when given, cubic Hermite with dq, else a cubic spline (periodic
     for a periodic path)."""
-    t_plan = cast(np.ndarray, path.t)  # a timed plan carries t
-    t = t_plan - t_plan[0]
+    if path.t is None:
+        raise InvalidInput("path", "a path without knot times t", "a timed plan (JointPath t=...)")
+    t = path.t - path.t[0]
     if path.dq is not None and path.ddq is not None:
         polys = [
             BPoly.from_derivatives(t, np.stack([path.q[:, j], path.dq[:, j], path.ddq[:, j]], 1))
