@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -225,6 +226,26 @@ def _feasible(sol: Any) -> bool:
     return bool(sol.template_met)
 
 
+def _bisect(
+    good: float,
+    bad: float,
+    best: Any,
+    solve_at: Callable[[float], Any],
+    width: Callable[[float], float],
+) -> tuple[float, Any]:
+    """Shrink the bracket between a feasible ``good`` and an infeasible ``bad`` value (either
+    order) until it is narrower than ``width(good)``; return the last feasible value and its
+    solution (``best`` is the solution at the starting ``good``)."""
+    while abs(bad - good) > width(good):
+        mid = 0.5 * (good + bad)
+        sol = solve_at(mid)
+        if _feasible(sol):
+            good, best = mid, sol
+        else:
+            bad = mid
+    return good, best
+
+
 def find_achievable(ocp: Any, failed: Any = None, rtol: float = 0.01) -> tuple[Achievable, dict]:
     """Fastest feasible frequency at the requested amplitude and largest feasible amplitude
     at the requested frequency of ``ocp``'s template, each by bisection over OCP solves
@@ -274,31 +295,20 @@ def find_achievable(ocp: Any, failed: Any = None, rtol: float = 0.01) -> tuple[A
         if hi is None:
             f_max, found_f = 0.0, None
         else:
-            while (hi - lo) / hi > rtol:
-                mid = 0.5 * (lo + hi)
-                sol = solve(mid, A_req)
-                if _feasible(sol):
-                    hi, best = mid, sol
-                else:
-                    lo = mid
+            hi, best = _bisect(hi, lo, best, lambda T: solve(T, A_req), lambda T: rtol * T)
             f_max, found_f = 1.0 / hi, (hi, best)
         # largest amplitude at the requested period
         last = failed
         if A_req > 0:
-            lo_a, hi_a, best_a = 0.0, A_req, None
+            lo_a, hi_a = 0.0, A_req
             sol = solve(T_req, 0.0)
             if not _feasible(sol):  # the failed request is a poor start for a tiny stroke
                 last = None
                 sol = solve(T_req, 0.0)
             if _feasible(sol):
-                best_a = sol
-                while (hi_a - lo_a) / A_req > rtol:
-                    mid = 0.5 * (lo_a + hi_a)
-                    sol = solve(T_req, mid)
-                    if _feasible(sol):
-                        lo_a, best_a = mid, sol
-                    else:
-                        hi_a = mid
+                lo_a, best_a = _bisect(
+                    lo_a, hi_a, sol, lambda A: solve(T_req, A), lambda _: rtol * A_req
+                )
                 a_max, found_a = lo_a, (lo_a, best_a)
             else:
                 a_max, found_a = 0.0, None
