@@ -3,8 +3,7 @@ error, and nothing half-written on disk.
 
 Property-based (hypothesis): each entry point is driven with generated bad values (NaN,
 inf, wrong shapes, unknown names, zero/negative durations and periods, limits of the
-wrong sign, malformed files). Entry points whose module does not exist in this build are
-skipped, so the file grows with the library.
+wrong sign, malformed files). Every entry point must exist: a missing one fails.
 """
 
 from __future__ import annotations
@@ -34,14 +33,8 @@ NAMES = st.text(alphabet=string.ascii_letters + string.digits + "_ -./", min_siz
 
 
 def api(module: str, name: str) -> Any:
-    """``massage_opt.<module>.<name>``, or skip the test if this build lacks it."""
-    try:
-        mod = importlib.import_module(f"massage_opt.{module}")
-    except ModuleNotFoundError as exc:
-        pytest.skip(f"massage_opt.{module} not in this build ({exc.name})")
-    if not hasattr(mod, name):
-        pytest.skip(f"massage_opt.{module}.{name} not in this build")
-    return getattr(mod, name)
+    """``massage_opt.<module>.<name>`` (an AttributeError/ImportError fails the test)."""
+    return getattr(importlib.import_module(f"massage_opt.{module}"), name)
 
 
 def rejects(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> MassageOptError:
@@ -403,13 +396,7 @@ def test_retime_bad_paths(joint_limits, data):
 @given(data=st.data())
 @SETTINGS
 def test_retime_dispatch_bad_method_and_duration(joint_limits, data):
-    try:
-        timing = importlib.import_module("massage_opt.timing")
-    except ImportError:
-        pytest.skip("massage_opt.timing has no package API yet")
-    retime = getattr(timing, "retime", None)
-    if retime is None:
-        pytest.skip("retime not in this build")
+    retime = api("timing", "retime")
     path = np.zeros((4, 6))
     path[:, 0] = np.linspace(0.0, 0.5, 4)
     method = data.draw(NAMES)
@@ -452,11 +439,10 @@ def test_safety_bad_inputs(joint_limits, data):
 
 
 def cli_main():
-    main = api("cli", "main")
-    from massage_opt.cli import build_parser
+    """``massage_opt.cli.main``; the subcommands these tests drive must all exist."""
+    from massage_opt.cli import main
 
-    commands = set(build_parser()._subparsers._group_actions[0].choices)
-    return main, commands
+    return main
 
 
 BAD_CLI = [
@@ -492,9 +478,7 @@ MALFORMED_RECORDING = st.one_of(
 @given(text=MALFORMED_RECORDING)
 @SETTINGS
 def test_cli_analyze_malformed_recording(tmp_path, text, capsys):
-    main, commands = cli_main()
-    if "analyze" not in commands:
-        pytest.skip("subcommand 'analyze' not in this build")
+    main = cli_main()
     path = tmp_path / "rec.csv"
     path.write_text(text)
     before = listing(tmp_path)
@@ -506,9 +490,7 @@ def test_cli_analyze_malformed_recording(tmp_path, text, capsys):
 
 @pytest.mark.parametrize(("command", "argv"), BAD_CLI, ids=[" ".join(a) for _, a in BAD_CLI])
 def test_cli_bad_input_exits_2_with_one_line(command, argv, capsys, tmp_path):
-    main, commands = cli_main()
-    if command not in commands:
-        pytest.skip(f"subcommand {command!r} not in this build")
+    main = cli_main()
     before = listing(tmp_path)
     cwd = os.getcwd()
     os.chdir(tmp_path)
@@ -528,9 +510,7 @@ def test_cli_bad_input_exits_2_with_one_line(command, argv, capsys, tmp_path):
 @given(text=MALFORMED_TRAJ)
 @SETTINGS
 def test_cli_check_malformed_trajectory(tmp_path, text, capsys):
-    main, commands = cli_main()
-    if "check" not in commands:
-        pytest.skip("subcommand 'check' not in this build")
+    main = cli_main()
     path = tmp_path / "bad.csv"
     path.write_text(text)
     code = main(["check", str(path)])

@@ -296,24 +296,20 @@ def test_exact_zero_in_free_air_is_not_frozen(limits, joints):
     assert run(make_watchdog(limits, joints), lambda s: 0.0, 2.0, contact=False, f_d=0.0) is None
 
 
-def test_contact_lost_detected(limits, joints):
+@pytest.mark.parametrize(
+    "after",
+    [
+        lambda s: 0.0,  # the body drops away
+        # ... while the moving hand's inertia still reads +-3 N (synthetic)
+        lambda s: 3.0 * math.sin(40.0 * s),
+    ],
+    ids=["zero", "inertial_wiggle"],
+)
+def test_contact_lost_detected(limits, joints, after):
     onset = 1.0
     k, events = run(
         make_watchdog(limits, joints),
-        lambda s: 0.0 if s >= onset else clean_press(s),
-        2.0,
-        onset=onset,
-    )
-    assert events[0].cause == "contact_lost"
-    assert k <= math.ceil(0.1 / PERIOD) + 2
-
-
-def test_contact_lost_detected_through_inertial_wiggle(limits, joints):
-    # after the body drops away the moving hand's inertia still reads +-3 N (synthetic)
-    onset = 1.0
-    k, events = run(
-        make_watchdog(limits, joints),
-        lambda s: 3.0 * math.sin(40.0 * s) if s >= onset else clean_press(s),
+        lambda s: after(s) if s >= onset else clean_press(s),
         2.0,
         onset=onset,
     )

@@ -104,20 +104,12 @@ def retime(
     names = path.joint_names or limits.names
     meta = jsonable(path.meta)
     if method == "toppra":
-        traj, jerk_limited = _toppra(
-            path.without_holds(),
-            limits,
-            period,
-            duration,
-            tool_speed,
-            n_grid,
-            smooth,
-            phase,
-            accept_nearest,
-            max_tighten,
-            names,
-            meta,
-        )
+        traj = _toppra(
+            path.without_holds(), limits, period, duration, phase, names, meta,
+            tool_speed=tool_speed, n_grid=n_grid, jerk=smooth,
+            max_tighten=max_tighten, accept_nearest=accept_nearest,
+        )  # fmt: skip
+        jerk_limited = bool(smooth)
     elif path.timed:
         traj, jerk_limited = _track_plan(path, limits, period, duration, phase, names, meta), True
     else:
@@ -135,30 +127,17 @@ def retime(
 
 
 def _toppra(
-    path,
-    limits,
-    period,
-    duration,
-    tool_speed,
-    n_grid,
-    smooth,
-    phase,
-    accept_nearest,
-    max_tighten,
-    names,
-    meta,
-):
-    ts = toppra_samples(
-        path,
-        limits,
-        period,
-        duration=duration,
-        tool_speed=tool_speed,
-        n_grid=n_grid,
-        jerk=smooth,
-        max_tighten=max_tighten,
-        accept_nearest=accept_nearest,
-    )
+    path: JointPath,
+    limits: JointLimits,
+    period: float,
+    duration: float | None,
+    phase: str,
+    names: tuple[str, ...],
+    meta: dict,
+    **options: Any,
+) -> Trajectory:
+    """TOPPRA retiming sampled at ``period``; ``options`` go to :func:`toppra_samples`."""
+    ts = toppra_samples(path, limits, period, duration=duration, **options)
     k = len(ts.t)
     info: dict[str, Any] = {
         "method": "toppra",
@@ -189,7 +168,7 @@ def _toppra(
         joint_names=names,
         meta={**meta, "timing": info},
     )
-    return traj, bool(smooth)
+    return traj
 
 
 def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -> Trajectory:
