@@ -96,7 +96,9 @@ def test_every_target_is_reachable_with_margin(scene):
     robot = load_robot()
     base_inv = scene.robot_base.inverse()
     lim = robot.limits
-    for t in scene.targets.values():
+    # the single arm stands on the patient's left and reaches the right-side points; the
+    # two-arm station's reach of both sides is tests/test_station.py's
+    for t in (t for t in scene.targets.values() if not t.name.endswith("_left")):
         z = -t.normal
         x = np.array([0.0, 1.0, 0.0])
         x = x - z * (z @ x)

@@ -36,6 +36,9 @@ from massage_opt.errors import InvalidInput, UnknownName
 
 # Table height of a typical treatment table [m].
 TABLE_HEIGHT = 0.70
+# Table top: 1.0 m x 0.6 m, centred under the body (x from -0.1 to 0.9 m, y +-0.3 m).
+TABLE_CENTER = (0.40, 0.0)  # [m] world (x, y) of the top's centre
+TABLE_HALF_EXTENTS = (0.50, 0.30)  # [m] half length (x) and half width (y)
 
 # Shape of the back above the table top [m] (heights) and along the spine [m] (x).
 _BASE_HEIGHT = 0.19  # torso thickness of a prone adult over the spine
@@ -200,8 +203,12 @@ class Scene:
         table_height: Height of the table top in world z [m].
         regions: Treatment regions by name.
         targets: Acupoint-like targets by name.
-        robot_base: World pose of the robot base (the model's "universe" frame).
+        robot_base: World pose of the robot base (the model's "universe" frame). A
+            station of two arms gives each arm a copy of the scene with its own base
+            (:mod:`massage_opt.model.station`).
         body_axis: Unit vector along the spine, head to feet (3,).
+        table_center: World (x, y) of the table top's centre [m].
+        table_half_extents: Half length (x) and half width (y) of the table top [m].
     """
 
     table_height: float
@@ -209,6 +216,8 @@ class Scene:
     targets: dict[str, Target]
     robot_base: pin.SE3
     body_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    table_center: tuple[float, float] = TABLE_CENTER
+    table_half_extents: tuple[float, float] = TABLE_HALF_EXTENTS
 
     def surface_height(self, x: Any, y: Any) -> Any:
         """World z [m] of the skin at rest above (x, y) [m]. Accepts floats, NumPy arrays
@@ -280,7 +289,9 @@ def _default_regions() -> dict[str, Region]:
 
 
 # Acupoint-like targets (x along the spine, y lateral) [m] and their region. Positions are
-# plausible for an adult of average size, not anatomical measurements.
+# plausible for an adult of average size, not anatomical measurements. The points are
+# bilateral: these lie on the patient's right (y > 0: prone, head at small x, the back up),
+# and each has a mirror image on the left, named ``<name>_left`` (y < 0).
 _TARGETS = (
     ("jianjing", "upper_back", 0.06, 0.13),  # GB21, top of the shoulder
     ("geshu", "upper_back", 0.22, 0.05),  # BL17, beside the 7th thoracic vertebra
@@ -310,7 +321,9 @@ def default_scene(robot: Any = None) -> Scene:
     regions = _default_regions()
     base = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, _BASE_YAW), np.array(_BASE_XYZ))
     scene = Scene(TABLE_HEIGHT, regions, {}, base, np.array([1.0, 0.0, 0.0]))
-    for name, region, x, y in _TARGETS:
+    sides = [(n, r, x, y) for n, r, x, y in _TARGETS]
+    sides += [(f"{n}_left", r, x, -y) for n, r, x, y in _TARGETS]
+    for name, region, x, y in sides:
         p = scene.surface_point(x, y)
         n = scene.surface_normal(x, y)
         p.flags.writeable = False
@@ -320,6 +333,8 @@ def default_scene(robot: Any = None) -> Scene:
 
 
 __all__ = [
+    "TABLE_CENTER",
+    "TABLE_HALF_EXTENTS",
     "TABLE_HEIGHT",
     "Region",
     "Scene",

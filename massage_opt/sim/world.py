@@ -276,13 +276,14 @@ class World:
     def _draw_table(self) -> None:
         p, cid = self._p, self.client
         h = self.scene.table_height
+        (cx, cy), (hx, hy) = self.scene.table_center, self.scene.table_half_extents
         vis = p.createVisualShape(
             p.GEOM_BOX,
-            halfExtents=[0.5, 0.3, h / 2],
+            halfExtents=[hx, hy, h / 2],
             rgbaColor=[0.6, 0.6, 0.65, 1],
             physicsClientId=cid,
         )
-        p.createMultiBody(0, -1, vis, [0.4, 0.0, h / 2], physicsClientId=cid)
+        p.createMultiBody(0, -1, vis, [cx, cy, h / 2], physicsClientId=cid)
 
     # -- reading -------------------------------------------------------------------------------
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
