@@ -271,6 +271,31 @@ class SpeedLimitExceeded(RegionLimitExceeded):
     hint = "slow the motion (longer duration) or raise the clearance"
 
 
+class CollisionError(SafetyViolation, ValueError):
+    """Two bodies come closer than the least allowed distance: the arms' links and hands,
+    an arm and the table, an arm and the patient outside the tool's contact.
+
+    Attributes:
+        pair: The two geometries, e.g. ``("left/Link_5", "right/fist")``.
+        distance: Their distance [m] (negative: penetration depth).
+        minimum: The least allowed distance [m].
+        where: Optional location (time or sample), e.g. ``"t=0.344 s"``.
+    """
+
+    def __init__(self, pair: tuple[str, str], distance: float, minimum: float,
+                 where: str = "") -> None:  # fmt: skip
+        self.pair = (str(pair[0]), str(pair[1]))
+        self.distance = float(distance)
+        self.minimum = float(minimum)
+        self.where = where
+        at = f" at {where}" if where else ""
+        super().__init__(
+            f"{self.pair[0]} and {self.pair[1]} are {100 * self.distance:.1f} cm apart{at}, "
+            f"less than the minimum {100 * self.minimum:.1f} cm; move the arms' bases apart, "
+            "plan the arms with the distance constraints, or lower min_distance"
+        )
+
+
 class ProblemError(FileFormatError):
     """A problem file has an unknown key, a value of the wrong type or out of range.
 
@@ -291,6 +316,7 @@ def _short(value: Any, width: int = 60) -> str:
 
 
 __all__ = [
+    "CollisionError",
     "ConfigurationError",
     "DisplayUnavailable",
     "FileFormatError",

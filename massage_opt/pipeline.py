@@ -19,14 +19,18 @@ from typing import Any
 from massage_opt.analysis.evaluate import TechniqueEvaluation, evaluate_run
 from massage_opt.errors import InvalidInput, MassageOptError
 from massage_opt.model.body import Scene, default_scene
+from massage_opt.model.collision import MIN_DISTANCE, DistanceCheck, StationGeometry
 from massage_opt.model.robot import Robot, load_robot
+from massage_opt.model.station import Station
 from massage_opt.planner import Plan, plan
 from massage_opt.planner.plan import resolve_problem
+from massage_opt.planner.station import StationPlan, plan_station
 from massage_opt.problem import Problem
 from massage_opt.safety import PlanCheck, SafetyLimits, check_plan
 from massage_opt.sim.log import RunLog
-from massage_opt.sim.run import simulate
+from massage_opt.sim.run import StationRun, simulate, simulate_station
 from massage_opt.timing import Trajectory, min_duration, retime, session
+from massage_opt.timing.align import align_sessions, hold
 
 logger = logging.getLogger(__name__)
 
@@ -96,10 +100,12 @@ def session_of(
     cycles: int | None = None,
     min_time: float = MIN_TECHNIQUE_TIME,
     min_cycles: int = MIN_CYCLES,
+    home: Any = None,
 ) -> Trajectory:
     """The session to run from a plan (its cycle retimed with Ruckig on its own timing), a
-    one-cycle trajectory (repeated), or a session trajectory (as it is): approach, the
-    cycles (:func:`cycles_needed`) and retract, near the body at the reduced speed."""
+    one-cycle trajectory (repeated), or a session trajectory (as it is): approach from
+    ``home`` [rad] (default ``robot.q_home``), the cycles (:func:`cycles_needed`) and
+    retract to it, near the body at the reduced speed."""
     if isinstance(source, Trajectory):
         if "approach" in set(source.phase.tolist()):
             return source
@@ -109,7 +115,8 @@ def session_of(
     else:
         raise InvalidInput("source", type(source).__name__, "a Plan or a Trajectory")
     n = cycles_needed(cycle.duration, cycles, min_time, min_cycles)
-    return session(robot.q_home, cycle, n, robot.limits, robot=robot, scene=scene)
+    start = robot.q_home if home is None else home
+    return session(start, cycle, n, robot.limits, robot=robot, scene=scene)
 
 
 def prepare(
@@ -171,6 +178,101 @@ def prepare(
     return Prepared(p, cycle, full, report, time_optimal_period(p, robot), robot, scene)
 
 
+@dataclass
+class PreparedStation:
+    """A technique ready to run on a station: every arm's session on one clock, each
+    checked against the safety limits, and all of them against each other, the table and
+    the body at every control period.
+
+    Attributes:
+        station: The arms.
+        plan: The station's plan (per working arm, the parked poses of the idle ones).
+        prepared: Arm name -> its :class:`Prepared` (working arms only; sessions aligned).
+        sessions: Arm name -> the trajectory it runs (idle arms: a hold), one length.
+        distances: The independent distance check of all the sessions together.
+    """
+
+    station: Station
+    plan: StationPlan
+    prepared: dict[str, Prepared]
+    sessions: dict[str, Trajectory]
+    distances: DistanceCheck
+
+    @property
+    def rate(self) -> float:
+        """The station's strike (cycle) rate [Hz]."""
+        return self.plan.rate
+
+
+def prepare_station(
+    technique_or_problem: str | os.PathLike[str] | Problem,
+    station: Station,
+    *,
+    min_distance: float = MIN_DISTANCE,
+    cycles: int | None = None,
+    min_time: float = MIN_TECHNIQUE_TIME,
+    min_cycles: int = MIN_CYCLES,
+    safety_limits: SafetyLimits | None = None,
+    **options: Any,
+) -> PreparedStation:
+    """Plan a technique on a station (:func:`~massage_opt.planner.station.plan_station`),
+    retime and check each working arm as :func:`prepare` does, put the sessions on one
+    clock (:func:`~massage_opt.timing.align.align_sessions`) and check the distances
+    between the arms and to the table and the body at every sample.
+
+    Args:
+        technique_or_problem: A technique name, a problem file or a :class:`Problem`.
+        station: From :func:`massage_opt.model.station.load_station`.
+        min_distance: Least distance [m] between the arms (planned and checked), and of
+            every arm to the table and (its links, not the hand) to the body (checked).
+        cycles, min_time, min_cycles, safety_limits: As for :func:`prepare`.
+        options: ``solver``, ``knots``, ``accept_nearest``, ``warm_start``.
+
+    Raises:
+        CollisionError: Two arms, an arm and the table or an arm and the body come closer
+            than ``min_distance`` (naming the pair, the distance and the time).
+        And what :func:`prepare` raises.
+    """
+    if cycles is not None:
+        cycles_needed(1.0, cycles)
+    limits = SafetyLimits.from_scene(station.scene) if safety_limits is None else safety_limits
+    problem = resolve_problem(technique_or_problem)
+    region = problem.region or station.scene.target(problem.target).region
+    sp = plan_station(problem, station, min_distance=min_distance,
+                      tool_speed=limits.contact_speed(region),
+                      near_distance=limits.near_distance, **options)  # fmt: skip
+    prepared: dict[str, Prepared] = {}
+    for name, p in sp.plans.items():
+        arm = station.arm(name)
+        check_plan(p, limits, arm.scene, arm.robot)
+        cycle = retime(p, arm.robot.limits, method="ruckig")
+        full = session_of(cycle, arm.robot, arm.scene, cycles=cycles, min_time=min_time,
+                          min_cycles=min_cycles, home=arm.home)  # fmt: skip
+        report = check_plan(full, limits, arm.scene, arm.robot)
+        prepared[name] = Prepared(p, cycle, full, report, time_optimal_period(p, arm.robot),
+                                  arm.robot, arm.scene)  # fmt: skip
+    first = next(iter(prepared.values()))
+    trajectories = [
+        prepared[a.name].session if a.name in prepared else hold(sp.parked[a.name], first.session)
+        for a in station.arms
+    ]
+    names = [a.name for a in station.arms]
+    aligned = dict(zip(names, align_sessions(trajectories, first.cycle.duration), strict=True))
+    for name, prep in prepared.items():
+        prep.session = aligned[name]
+    geometry = StationGeometry([(a.name, a.robot, a.base) for a in station.arms], station.scene)
+    any_session = next(iter(aligned.values()))
+    distances = geometry.check([aligned[a.name].q for a in station.arms], any_session.t,
+                               minimum=min_distance)  # fmt: skip
+    distances.raise_if_below()
+    return PreparedStation(station, sp, prepared, aligned, distances)
+
+
+def run_station(prepared: PreparedStation, **options: Any) -> StationRun:
+    """Simulate a prepared station (:func:`massage_opt.sim.run.simulate_station`)."""
+    return simulate_station(prepared.station, prepared.sessions, **options)
+
+
 def run(prepared: Prepared, **options: Any) -> RunLog:
     """Simulate a prepared session (``options`` go to :func:`massage_opt.sim.run.simulate`:
     faults, watchdog, duration, progress, seed...)."""
@@ -186,10 +288,13 @@ __all__ = [
     "MIN_CYCLES",
     "MIN_TECHNIQUE_TIME",
     "Prepared",
+    "PreparedStation",
     "cycles_needed",
     "evaluate",
     "prepare",
+    "prepare_station",
     "run",
+    "run_station",
     "session_of",
     "time_optimal_period",
 ]

@@ -38,11 +38,14 @@ class Timing:
             vibrate the hand's vibration module frequency).
         period: Duration of one arm cycle [s]; 0 means ``1 / frequency``.
         cycles: Number of cycles in a session [-].
+        phase: Fraction of a cycle [-] by which this arm's cycle runs behind the clock
+            (0: the cycle starts at t = 0; the second arm of an alternating beat: 0.5).
     """
 
     frequency: float
     period: float = 0.0
     cycles: int = 3
+    phase: float = 0.0
 
     @property
     def cycle_period(self) -> float:
@@ -154,6 +157,9 @@ class Problem:
         tool: Tool frame of the hand, e.g. ``"fist"``.
         target: Target name in the scene (the contact point / stroke centre).
         region: Region name; empty: the target's region.
+        bilateral: The pair of points (by its right-side name) the two arms of a station
+            work, one each side; empty: ``target``'s pair. The dual beat strikes farther
+            apart than the single arm (its hands pass each other mid-stroke).
         timing, motion, force, constraints, solver, weights: see their classes.
         accept_nearest: Plan the nearest feasible motion when the request is infeasible.
         description: Free text.
@@ -171,6 +177,7 @@ class Problem:
     solver: Solver = Solver()
     weights: Weights = Weights()
     region: str = ""
+    bilateral: str = ""
     accept_nearest: bool = False
     description: str = ""
     source: str = ""
@@ -195,11 +202,13 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "accept_nearest": (bool, None, None, None),
     },
     "tool": {"frame": (str, None, None, TOOL_FRAMES)},
-    "target": {"name": (str, None, None, None), "region": (str, None, None, None)},
+    "target": {"name": (str, None, None, None), "region": (str, None, None, None),
+               "bilateral": (str, None, None, None)},
     "timing": {
         "frequency": (float, 0.01, 20.0, None),
         "period": (float, 0.0, 60.0, None),
         "cycles": (int, 1, 1000, None),
+        "phase": (float, 0.0, 1.0, None),
     },
     "motion": {
         "amplitude": (float, 0.0, 0.30, None),
@@ -298,6 +307,7 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
         tool=clean["tool"]["frame"],
         target=clean["target"]["name"],
         region=clean["target"].get("region", ""),
+        bilateral=clean["target"].get("bilateral", ""),
         timing=Timing(**clean["timing"]),
         motion=Motion(**clean["motion"]),
         force=Force(**clean["force"]),

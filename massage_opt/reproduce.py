@@ -39,25 +39,34 @@ import os
 import shutil
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from massage_opt._io import jsonable, write_text_atomic
-from massage_opt.analysis.evaluate import evaluate, window_mask
-from massage_opt.analysis.plots import plot_recordings
+from massage_opt.analysis.evaluate import evaluate, hands_summary, window_mask
+from massage_opt.analysis.plots import plot_hands, plot_recordings
 from massage_opt.analysis.recording import Recording
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.errors import FileFormatError, InvalidInput, MassageOptError, UnknownTechnique
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
-from massage_opt.pipeline import MIN_CYCLES, MIN_TECHNIQUE_TIME, prepare
+from massage_opt.model.station import load_station
+from massage_opt.pipeline import (
+    MIN_CYCLES,
+    MIN_TECHNIQUE_TIME,
+    PreparedStation,
+    prepare,
+    prepare_station,
+    run_station,
+)
 from massage_opt.pipeline import run as run_prepared
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
-from massage_opt.techniques import TECHNIQUES
+from massage_opt.sim.run import StationRun
+from massage_opt.techniques import TECHNIQUES, get_technique
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +95,9 @@ class ReproduceResult:
         removed: Files of the previous run in ``out`` that this run no longer writes, which
             it removed (names).
         others: Entries of ``out`` that reproduce did not write, left alone (names).
+        stations: For a technique run on two arms (the beat): its station summary
+            (:func:`station_summary`: rates, contact fractions, least distances).
+        station_runs: The two-arm runs (:class:`~massage_opt.sim.run.StationRun`).
     """
 
     evaluation: Any
@@ -98,6 +110,8 @@ class ReproduceResult:
     watchdog: bool = True
     removed: tuple[str, ...] = ()
     others: tuple[str, ...] = ()
+    stations: dict[str, dict[str, Any]] = field(default_factory=dict)
+    station_runs: dict[str, StationRun] = field(default_factory=dict)
 
     @property
     def safety_events_total(self) -> int:
@@ -346,6 +360,7 @@ def reproduce(
     progress: Callable[[str], None] | None = None,
     plots: bool = True,
     watchdog: bool = True,
+    arms: int = 2,
 ) -> ReproduceResult:
     """Run the whole pipeline for ``techniques`` and write the results to ``out``.
 
@@ -360,6 +375,9 @@ def reproduce(
         watchdog: Run each technique under the safety watchdog
             (:class:`~massage_opt.safety.Watchdog`); a trip stops that run
             (protective stop) and is reported.
+        arms: 2 (default): the beat on the paper's two arms, fists alternating
+            (:func:`~massage_opt.pipeline.prepare_station`); 1: today's single-arm beat.
+            The other techniques use one arm either way.
 
     Raises:
         OutputFolderNotOwned: ``out`` is not empty and no reproduce wrote it.
@@ -369,6 +387,8 @@ def reproduce(
             raise UnknownTechnique(name, TECHNIQUES)
     if not techniques:
         raise InvalidInput("techniques", techniques, f"a non-empty subset of {TECHNIQUES}")
+    if isinstance(arms, bool) or arms not in (1, 2):
+        raise InvalidInput("arms", arms, "1 (single-arm beat) or 2 (the paper's two arms)")
     say = progress or (lambda line: log.info("%s", line))
     began = time.perf_counter()
     # the folder is checked (and claimed) before the minutes of planning and simulation
@@ -382,7 +402,7 @@ def reproduce(
             "not write: " + ", ".join(folder.others)
         )
     try:
-        return _run(folder, say, began, quick, techniques, robot, scene, plots, watchdog)
+        return _run(folder, say, began, quick, techniques, robot, scene, plots, watchdog, arms)
     except BaseException:
         # failed or interrupted (Ctrl-C): the folder keeps the previous run's files
         folder.abandon()
@@ -399,6 +419,7 @@ def _run(
     scene: Any,
     plots: bool,
     watchdog: bool,
+    arms: int = 2,
 ) -> ReproduceResult:
     """The pipeline of :func:`reproduce`, writing into the folder's staging folder, then
     the commit."""
@@ -409,21 +430,28 @@ def _run(
     plans: dict[str, Any] = {}
     timings: dict[str, dict[str, float]] = {}
     safety: dict[str, list[dict[str, Any]]] = {}
+    stations: dict[str, dict[str, Any]] = {}
+    station_runs: dict[str, StationRun] = {}
+    lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
+                               "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
     for name in techniques:
         times: dict[str, float] = {}
         t0 = time.perf_counter()
         problem = load_problem(name)
-        say(f"[{name}] planning ({problem.path if hasattr(problem, 'path') else name})")
-        prepared = prepare(
-            problem, robot, scene, accept_nearest=True,
-            min_time=QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
-            min_cycles=QUICK_CYCLES if quick else MIN_CYCLES,
-        )  # fmt: skip
-        p = prepared.plan
+        two = arms > 1 and get_technique(name).alternate
+        say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
+        if two:
+            station = load_station(arms, robot=robot, scene=scene)
+            ready = prepare_station(problem, station, accept_nearest=True, **lengths)
+            p = next(iter(ready.plan.plans.values()))
+        else:
+            prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
+            p = prepared.plan
         times["plan"] = time.perf_counter() - t0
         plans[name] = p
         say(
             f"[{name}] planned in {times['plan']:.1f} s: {p.info.used.frequency:.3g} Hz"
+            + (f" per arm, {ready.rate:.3g} Hz at the station" if two else "")
             + (" (nearest feasible)" if p.info.accepted_nearest else "")
         )
 
@@ -431,7 +459,13 @@ def _run(
             say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
 
         t2 = time.perf_counter()
-        run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog))
+        if two:
+            station_run = run_station(ready, progress=sim_progress, watchdog=bool(watchdog))
+            run = station_run.combined
+            station_runs[name] = station_run
+            stations[name] = station_summary(ready, station_run, name)
+        else:
+            run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog))
         times["simulate"] = time.perf_counter() - t2
         logs[name] = run
         timings[name] = times
@@ -455,10 +489,17 @@ def _run(
     files: dict[str, Path] = {}
     for name, run in logs.items():
         files[f"{name}_run"] = run.to_csv(stage / f"{name}_run.csv")
+    for name, station_run in station_runs.items():
+        for arm, arm_log in station_run.logs.items():
+            files[f"{name}_{arm}_run"] = arm_log.to_csv(stage / f"{name}_{arm}_run.csv")
     if plots:
         say("writing figures")
         files.update(_plot(logs, evaluation, stage))
+        for name, station_run in station_runs.items():
+            files[f"{name}_hands"] = _plot_hands(station_run, name, stage / f"{name}_hands.png")
     table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
+    for name, summary in stations.items():
+        table += "\n" + station_text(name, summary)
     files["table"] = write_text_atomic(stage / "table.txt", table + "\n")
     tech_report = evaluation.to_dict()
     for name, events in safety.items():
@@ -474,6 +515,8 @@ def _run(
         **tech_report,
         "watchdog": bool(watchdog),
         "safety_events_total": sum(len(v) for v in safety.values()),
+        "arms": int(arms),
+        "stations": stations,
         "plans": {
             name: {
                 "frequency": float(p.frequency),
@@ -519,7 +562,59 @@ def _run(
         watchdog=bool(watchdog),
         removed=removed,
         others=folder.others,
+        stations=stations,
+        station_runs=station_runs,
     )
+
+
+def station_summary(ready: PreparedStation, run: StationRun, technique: str) -> dict[str, Any]:
+    """A two-arm run in figures: the planned rates, each hand's measured rate, contact
+    fraction and peak, and the least distances (planned sessions, every control period)."""
+    hands = hands_summary(run.logs, run.combined, technique)
+    pair = ready.plan.pair
+    return {
+        "arms": [a.name for a in ready.station.arms],
+        "layout": ready.station.layout,
+        "planned_rate": ready.rate,  # [Hz] strikes per second of both hands
+        "per_arm_frequency": {n: p.frequency for n, p in ready.plan.plans.items()},  # [Hz]
+        "hands": {n: asdict(h) for n, h in hands.items()},
+        "min_distance": ready.plan.min_distance,  # [m] the least allowed
+        "distances": ready.distances.as_dict(),  # [m] checked at every 8 ms sample
+        "pair": None if pair is None else {
+            "knot_distance": pair.knot_distance, "iterations": pair.iterations,
+            "solve_time": pair.solve_time, "status": pair.status},
+        "plan_time": ready.plan.total_time,  # [s]
+        "simulation": {k: run.meta[k] for k in ("wall_time", "simulated_time",
+                                                "real_time_factor")},
+    }  # fmt: skip
+
+
+def station_text(technique: str, summary: dict[str, Any]) -> str:
+    """Lines of text of a :func:`station_summary` for the table."""
+    lines = [f"{technique} on {len(summary['arms'])} arms ({summary['layout']} layout): "
+             f"planned {summary['planned_rate']:.3f} Hz at the station"]  # fmt: skip
+    for name, h in summary["hands"].items():
+        lines.append(f"  {name} hand: {h['rate']:.3f} Hz, in contact "
+                     f"{100 * h['contact_fraction']:.0f} % of the {h['window']} window, "
+                     f"peak {h['peak']:.1f} N")  # fmt: skip
+    d = summary["distances"]
+    for kind in ("arm_arm", "arm_table", "arm_body"):
+        if kind in d:
+            e = d[kind]
+            lines.append(f"  least {kind.replace('_', '-')} distance {100 * e['distance']:.1f} cm "
+                         f"(minimum {100 * summary['min_distance']:.1f} cm)")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _plot_hands(run: StationRun, technique: str, path: Path) -> Path:
+    combined = run.combined
+    mask, _ = window_mask(combined, technique)
+    t = combined.t
+    start = float(t[mask][0]) if mask.any() else float(t[0])
+    plot_hands(t, combined.plate_force, {n: lg.wrist_force for n, lg in run.logs.items()},
+               path, title=f"Two-arm {technique}: plate and each hand's wrist force",
+               time_window=(start, start + 3.0))  # fmt: skip
+    return path
 
 
 def safety_summary(safety: dict[str, list[dict[str, Any]]], watchdog: bool = True) -> str:

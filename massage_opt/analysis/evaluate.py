@@ -349,6 +349,43 @@ def evaluate_run(
     return TechniqueEvaluation(technique, window, feats, mine, paper, tracking, reasons, meta)
 
 
+#: A hand touches the body while its true contact force is above this [N].
+CONTACT_FORCE = 1.0
+
+
+@dataclass(frozen=True)
+class HandSummary:
+    """One hand of a station run over the evaluated window.
+
+    Attributes:
+        rate: Fundamental frequency of its wrist force [Hz] (its own strike rate).
+        contact_fraction: Fraction of the window its true contact force exceeds
+            :data:`CONTACT_FORCE` [-].
+        peak: Largest true contact force of the hand [N].
+        window: The window's name (:func:`window_mask` of the combined run).
+    """
+
+    rate: float
+    contact_fraction: float
+    peak: float
+    window: str
+
+
+def hands_summary(logs: Mapping[str, Any], combined: Any,
+                  technique: str | None = None) -> dict[str, HandSummary]:  # fmt: skip
+    """Each hand's rate, contact fraction and peak (a station's run: per-arm ``logs`` and
+    the ``combined`` log, whose window is used for every hand)."""
+    technique = technique or str(combined.technique or "")
+    mask, window = window_mask(combined, technique)
+    out = {}
+    for name, log in logs.items():
+        feats = _features(np.asarray(log.wrist_force)[mask], combined.rate)
+        true = np.asarray(log.true_force)[mask]
+        out[name] = HandSummary(float(feats.frequency), float(np.mean(true > CONTACT_FORCE)),
+                                float(np.max(true)) if true.size else 0.0, window)  # fmt: skip
+    return out
+
+
 def evaluate(
     logs: Mapping[str, Any], *, channel: str = "plate", rule: ToleranceRule = DEFAULT_RULE
 ) -> Evaluation:
@@ -363,13 +400,16 @@ def evaluate(
 
 
 __all__ = [
+    "CONTACT_FORCE",
     "SETTLE_TIME",
     "TRACKED",
     "Evaluation",
+    "HandSummary",
     "TechniqueEvaluation",
     "TrackingError",
     "evaluate",
     "evaluate_run",
+    "hands_summary",
     "tracking_error",
     "window_mask",
 ]

@@ -10,6 +10,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
+import numpy as np
+
 from massage_opt._io import atomic_path, check_output
 from massage_opt.analysis.features import spectrum
 from massage_opt.analysis.recording import Recording
@@ -105,6 +107,50 @@ def plot_suffixes() -> frozenset[str]:
     return frozenset({""} | {f".{fmt}" for fmt in FigureCanvasBase.get_supported_filetypes()})
 
 
+def plot_hands(
+    t: Any,
+    plate: Any,
+    hands: Mapping[str, Any],
+    path: str | os.PathLike[str] | None = None,
+    *,
+    title: str = "Two-arm beat",
+    time_window: tuple[float, float] | None = None,
+) -> Figure:
+    """The plate's force [N] (the sum of every hand) above each hand's wrist force [N] over
+    time [s], on shared axes: who strikes when. Simulated data, said in the title.
+
+    Args:
+        t: Times (K,) [s].
+        plate: Plate force (K,) [N].
+        hands: ``{arm name: wrist normal force (K,) [N]}``.
+        path: Where to save the figure (atomically), or None.
+        title: Figure title (``(synthetic data)`` is appended).
+        time_window: (start, end) [s] shown; default the whole record.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t = np.asarray(t, dtype=float)
+    mask = np.ones(len(t), dtype=bool)
+    if time_window is not None:
+        mask = (t >= time_window[0]) & (t <= time_window[1])
+    if not mask.any():
+        raise InvalidInput("time_window", time_window, f"a span inside [{t[0]}, {t[-1]}] s")
+    fig = Figure(figsize=(11, 2.2 * (1 + len(hands))), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1 + len(hands), 1, sharex=True, squeeze=False)[:, 0]
+    axes[0].plot(t[mask], np.asarray(plate, float)[mask], color="k", lw=1.0)
+    axes[0].set_ylabel("plate [N]")
+    for ax, (name, force) in zip(axes[1:], hands.items(), strict=True):
+        ax.plot(t[mask], np.asarray(force, float)[mask], lw=1.0)
+        ax.set_ylabel(f"{name} wrist [N]")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{title} (synthetic data: PyBullet simulation)")
+    if path is not None:
+        _save(fig, Path(path))
+    return fig
+
+
 def _save(fig: Figure, path: Path) -> None:
     check_output(path, suffixes=plot_suffixes())  # matplotlib would say "Format 'xyz' is..."
     fmt = path.suffix.lstrip(".").lower() or "png"
@@ -112,4 +158,4 @@ def _save(fig: Figure, path: Path) -> None:
         fig.savefig(tmp, format=fmt, dpi=110)
 
 
-__all__ = ["plot_recordings", "plot_suffixes"]
+__all__ = ["plot_hands", "plot_recordings", "plot_suffixes"]

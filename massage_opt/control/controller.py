@@ -207,6 +207,7 @@ class MassageController:
         self._plateau = float(np.mean(session.f_d[contact])) if contact.size else 0.0
         self.vibrating = False
         self.stop: ProtectiveStop | None = None
+        self._stop_requested = False
         self._q_prev = session.q[0].copy()
         self._dq_prev = np.zeros(robot.nq)
         self._x_c = 0.0
@@ -296,13 +297,9 @@ class MassageController:
                 sensor_value=obs.wrist_force,
             ), events)  # fmt: skip
             if self.watchdog.tripped:
-                self.stop = ProtectiveStop(
-                    self.robot, self.tool, normal, self._q_prev, dq=self._dq_prev,
-                    period=period, robot_base=self.scene.robot_base,
-                )  # fmt: skip
-                if self.vibrating:
-                    self.vibrating = False
-                    vibration = (False, self._vib_frequency, self.vibration_amplitude)
+                vibration = self.protective_stop() or vibration
+        if self._stop_requested and self.stop is None:
+            vibration = self.protective_stop() or vibration
         if self.stop is not None:
             q_next = np.asarray(self.stop.step(), dtype=float)
             if self.watchdog is not None:
@@ -326,6 +323,24 @@ class MassageController:
             normal=normal,
             events=events,
         )
+
+    def request_stop(self) -> None:
+        """Start the protective stop at the next :meth:`step` (another arm's watchdog
+        tripped, or the station's total force on the region is over its limit)."""
+        self._stop_requested = True
+
+    def protective_stop(self) -> tuple[bool, float, float] | None:
+        """Start the protective stop now (retract along the surface normal, then hold) from
+        the last command; returns the vibration switch-off if the module was running."""
+        if self.stop is None:
+            self.stop = ProtectiveStop(
+                self.robot, self.tool, self._normal, self._q_prev, dq=self._dq_prev,
+                period=self.period, robot_base=self.scene.robot_base,
+            )  # fmt: skip
+        if self.vibrating:
+            self.vibrating = False
+            return (False, self._vib_frequency, self.vibration_amplitude)
+        return None
 
     # ------------------------------------------------------------------------- the parts
     def _vibrate(self, t: float, f_d: float, f_e: float, f_ctrl: float, events: list) -> Any:

@@ -296,6 +296,7 @@ _TARGETS = (
     ("jianjing", "upper_back", 0.06, 0.13),  # GB21, top of the shoulder
     ("geshu", "upper_back", 0.22, 0.05),  # BL17, beside the 7th thoracic vertebra
     ("shenshu", "lumbar", 0.40, 0.05),  # BL23, beside L2
+    ("zhishi", "lumbar", 0.40, 0.10),  # BL52, beside L2, twice as far out as BL23
     ("dachangshu", "lumbar", 0.48, 0.05),  # BL25, beside L4
     ("guanyuanshu", "lumbar", 0.53, 0.05),  # BL26, beside L5: centre of the push stroke
     ("huantiao", "hip", 0.66, 0.12),  # GB30, buttock

@@ -255,6 +255,8 @@ def build_ocp(
     objective: str = "fit",
     tool_speed: float | None = None,
     near_distance: float = 0.05,
+    opti: ca.Opti | None = None,
+    rate_margin: float = RATE_MARGIN,
 ) -> OCP:
     """Build the OCP of one cycle of ``problem`` for ``robot`` in ``scene``.
 
@@ -282,6 +284,11 @@ def build_ocp(
         tool_speed: Largest tool speed [m/s] within ``near_distance`` [m] of the skin
             (:class:`~massage_opt.ocp.constraints.ToolSpeedNearBody`; the pipeline passes
             the region's ISO/TS 15066 transient-contact speed), None for no such bound.
+        opti: Declare the OCP in this Opti, shared with another arm's
+            (:mod:`massage_opt.ocp.pair`): the objective is then the caller's to set (from
+            ``OCP.cost_expr``), and so is the solver.
+        rate_margin: Fraction of the joint velocity, acceleration and jerk limits kept
+            free [-] (:data:`RATE_MARGIN`; more leaves the retimer room to catch up).
 
     Raises:
         UnknownName: An unknown objective.
@@ -305,7 +312,7 @@ def build_ocp(
     guess = initial_guess(robot, scene, problem.tool, template, np.array([0.0]))
     q_centre = guess[0]
 
-    inside = 1.0 - RATE_MARGIN
+    inside = 1.0 - rate_margin
     constraints: list[Constraint] = [
         # first: a constraint on u_k opens a stage
         JointJerkLimits(lim.jerk * c.jerk_scale * inside),
@@ -334,7 +341,8 @@ def build_ocp(
         ToolYaw(w.yaw, N, _x_hint(robot, scene, problem.tool)),
     ]
 
-    opti = ca.Opti()
+    shared = opti is not None
+    opti = ca.Opti() if opti is None else opti
     nx = 6 * n + 1
     X, U = [], []
     for k in range(N + 1):
@@ -404,13 +412,14 @@ def build_ocp(
         cost = N * h + FEASIBILITY_REGULARIZATION * cost
     elif objective == "max_amplitude":
         cost = -free["amplitude"] / template.amplitude + FEASIBILITY_REGULARIZATION * cost
-    opti.minimize(cost)
     ocp = OCP(
         problem, robot, scene, template, N, opti, X, U, params, constraints, costs,
         q_centre, 0.0, solver or problem.solver.solver, cost, objective, free,
     )  # fmt: skip
     ocp._write_parameters()
-    ocp.set_solver(ocp.solver)
+    if not shared:
+        opti.minimize(cost)
+        ocp.set_solver(ocp.solver)
     ocp.build_time = time.perf_counter() - t0
     logger.info("built %s OCP, N=%d, in %.3f s", problem.technique, N, ocp.build_time)
     return ocp

@@ -86,7 +86,10 @@ def _state_guess(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.nd
     return dq, ddq, (np.roll(ddq, -1, axis=0) - ddq) / h
 
 
-def _set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> None:
+def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> None:
+    """Initial values of ``ocp``'s variables: ``warm_start`` (time-rescaled to the current
+    period, its multipliers kept when they fit), else the IK path of the template with the
+    tool turned ``yaw`` [rad]; a cold start zeroes the multipliers."""
     opti, N, n = ocp.opti, ocp.knots, ocp.n
     if warm_start is not None:
         q, dq, ddq, jerk = warm_start.q, warm_start.dq, warm_start.ddq, warm_start.jerk
@@ -146,18 +149,33 @@ def solve_ocp(
     """
     if solver is not None and solver != ocp._solver_set:
         configure_solver(ocp, solver)
-    _set_initial(ocp, warm_start, yaw)
-    opti = ocp.opti
+    set_initial(ocp, warm_start, yaw)
+    values, stats, solve_time = run_solver(ocp.opti, ocp.solver)
+    result = read_solution(ocp, values, stats, solve_time)
+    if raise_on_failure and not result.success:
+        raise SolverFailure(ocp.solver, result.status, "try more knots, a longer period or "
+                            "max_iter")  # fmt: skip
+    if check:
+        check_solution(ocp, result, refine=refine)
+    return result
+
+
+def run_solver(opti: ca.Opti, solver: str) -> tuple[Any, dict[str, Any], float]:
+    """Solve ``opti`` from its initial values: ``(value function, stats, wall time [s])``;
+    a solver that stops with an error leaves its last iterate (``opti.debug``)."""
     t0 = time.perf_counter()
     try:
         sol = opti.solve_limited()
         values = sol.value
-        stats = opti.stats()
     except RuntimeError as exc:  # e.g. a failed step computation: the debug values remain
-        logger.info("%s stopped with an error: %s", ocp.solver, str(exc).splitlines()[-1])
+        logger.info("%s stopped with an error: %s", solver, str(exc).splitlines()[-1])
         values = opti.debug.value
-        stats = opti.stats()
-    solve_time = time.perf_counter() - t0
+    return values, opti.stats(), time.perf_counter() - t0
+
+
+def read_solution(ocp: OCP, values: Any, stats: dict[str, Any], solve_time: float) -> OCPSolution:
+    """The :class:`OCPSolution` of ``ocp``'s variables in a solved Opti (unchecked)."""
+    opti = ocp.opti
     status = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False))
     if ocp.solver == "fatrop" and status == "0":
@@ -199,10 +217,6 @@ def solve_ocp(
         "%s %s: %s in %d it, %.1f ms, sigma %.3f", ocp.problem.technique, ocp.solver,
         status, iterations, solve_time * 1e3, result.sigma,
     )  # fmt: skip
-    if raise_on_failure and not success:
-        raise SolverFailure(ocp.solver, status, "try more knots, a longer period or max_iter")
-    if check:
-        check_solution(ocp, result, refine=refine)
     return result
 
 
@@ -273,4 +287,5 @@ def _values(x: Any) -> Any:  # pragma: no cover - kept for symmetry with casadi 
     return ca.DM(x)
 
 
-__all__ = ["OCPSolution", "check_solution", "sample_solution", "solve_ocp"]
+__all__ = ["OCPSolution", "check_solution", "read_solution", "run_solver", "sample_solution",
+           "set_initial", "solve_ocp"]  # fmt: skip

@@ -48,6 +48,8 @@ class CycleForce:
         scale: Force factor applied to the profile [-].
         window: (start, end) of the contact window [s] in the cycle (whole cycle if None).
         time_scale: Profile time per cycle time [-].
+        phase: Fraction of a cycle [-] by which the cycle runs behind the clock (the
+            second arm of an alternating beat: 0.5).
     """
 
     def __init__(
@@ -57,17 +59,19 @@ class CycleForce:
         scale: float = 1.0,
         window: tuple[float, float] | None = None,
         time_scale: float = 1.0,
+        phase: float = 0.0,
     ) -> None:
         self.profile = profile
         self.period = float(period)
         self.scale = float(scale)
         self.window = window
         self.time_scale = float(time_scale)
+        self.phase = float(phase)
         self.technique = getattr(profile, "technique", "")
 
     def __call__(self, t: Any) -> np.ndarray:
-        """f_d [N] at cycle times ``t`` [s] (wrapped into the cycle)."""
-        tt = np.mod(np.asarray(t, dtype=float), self.period)
+        """f_d [N] at times ``t`` [s] (wrapped into the cycle, shifted by its phase)."""
+        tt = np.mod(np.asarray(t, dtype=float) - self.phase * self.period, self.period)
         if self.window is None:
             f = self.scale * np.asarray(self.profile(tt * self.time_scale), dtype=float)
         else:
@@ -86,6 +90,7 @@ class CycleForce:
             "scale": self.scale,
             "window": list(self.window) if self.window else None,
             "time_scale": self.time_scale,
+            "phase": self.phase,
             "profile_period": float(getattr(self.profile, "period", 0.0)),
             "profile_params": jsonable(params),
         }
@@ -171,19 +176,25 @@ class Template:
         probe = CycleForce(profile, self.period, 1.0, window, time_scale)
         fmax = float(np.max(probe(np.linspace(0.0, self.period, 2001))))
         scale = self.problem.force.peak / fmax if fmax > 0 else 1.0
-        return CycleForce(profile, self.period, scale, window, time_scale)
+        return CycleForce(profile, self.period, scale, window, time_scale,
+                          self.problem.timing.phase)  # fmt: skip
 
     # ---- geometry ----------------------------------------------------------------------
     def sample(self, t: Any) -> TemplateSample:
         """Template at cycle times ``t`` [s] (wrapped into [0, period))."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         tt = np.mod(t, self.period)
-        pos, z = _MOTIONS[self.kind.motion](self, tt, tt / self.period)
+        local = self._local(tt)
+        pos, z = _MOTIONS[self.kind.motion](self, local, local / self.period)
         clearance = pos[:, 2] - self.scene.surface_height(pos[:, 0], pos[:, 1])
         contact = clearance < self.problem.constraints.position_tolerance
         limits = np.array([self._depth_limit(px, py) for px, py in pos[:, :2]])
         f_d = np.where(contact, self.force(tt), 0.0)
         return TemplateSample(tt, pos, z, f_d, contact, limits)
+
+    def _local(self, tt: np.ndarray) -> np.ndarray:
+        """The cycle's own time [s] at clock times ``tt`` [s] (its phase applied)."""
+        return np.mod(tt - self.problem.timing.phase * self.period, self.period)
 
     def _strike_basis(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
         """The strike point (indented for the peak force), the inward tool axis, the body
@@ -239,7 +250,7 @@ class Template:
         symbolic = _SYMBOLIC.get(self.kind.motion)
         if symbolic is None or not self.kind.stroke:
             return None
-        tt = np.mod(np.atleast_1d(np.asarray(t, dtype=float)), self.period)
+        tt = self._local(np.mod(np.atleast_1d(np.asarray(t, dtype=float)), self.period))
         cols_p, cols_z = symbolic(self, tt, tt / self.period, amplitude)
 
         # numpy arithmetic with a CasADi scalar gives object arrays: make them columns
@@ -297,7 +308,7 @@ class Template:
         if self._depth_series is None:
             grid = np.arange(_GRID) / _GRID * self.period
             x, y = self._stroke_xy(grid)
-            f = self.force(grid)
+            f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
             d = np.array([depth_of(xi, yi, fi) for xi, yi, fi in zip(x, y, f, strict=True)])
             self._depth_series = np.fft.rfft(d)[: self.problem.motion.harmonics + 1] / _GRID
         c = self._depth_series

@@ -81,7 +81,8 @@ def _rebuild_force(info: Any) -> CycleForce | None:
     try:
         profile = force_profile(info["technique"], **info.get("profile_params", {}))
         window = tuple(info["window"]) if info.get("window") else None
-        return CycleForce(profile, info["period"], info["scale"], window, info["time_scale"])
+        return CycleForce(profile, info["period"], info["scale"], window, info["time_scale"],
+                          info.get("phase", 0.0))  # fmt: skip
     except Exception:  # the plan stays usable without its force model
         logger.warning("could not rebuild the force profile of the plan", exc_info=True)
         return None

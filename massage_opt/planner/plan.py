@@ -316,7 +316,7 @@ def plan(
         technique_frequency=problem.timing.frequency,
         cycles=problem.timing.cycles,
     )
-    return _make_plan(ocp, sol, info, meta, time.perf_counter() - t0)
+    return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
 
 
 def _nearest(requested: dict, achievable: Achievable, found: dict) -> tuple:
@@ -337,7 +337,10 @@ def _nearest(requested: dict, achievable: Achievable, found: dict) -> tuple:
     return mode, period, amplitude, sol
 
 
-def _make_plan(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict, total: float) -> Plan:
+def plan_from_solution(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict,
+                       total: float) -> Plan:  # fmt: skip
+    """The :class:`Plan` of a solved ``ocp`` (tool poses by Pinocchio, the template at the
+    knots)."""
     base = ocp.scene.robot_base
     poses = [base * frame_pose(ocp.robot, qi, ocp.problem.tool) for qi in sol.q]
     meta = dict(meta)
@@ -360,4 +363,5 @@ def _make_plan(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict, total: fl
     )
 
 
-__all__ = ["PLAN_FORMAT", "PLAN_VERSION", "Plan", "PlanInfo", "Request", "plan", "resolve_problem"]
+__all__ = ["PLAN_FORMAT", "PLAN_VERSION", "Plan", "PlanInfo", "Request", "plan",
+           "plan_from_solution", "resolve_problem"]  # fmt: skip

@@ -17,7 +17,9 @@ within ``patch^2 / (8 R)`` (under 1 mm), and a tool sliding along the body meets
 patch on a slope that pushes it down instead of on a vertical edge that would stop it.
 
 The force law is that of the indentation, shared by the patches it covers. With ``x_max``
-the deepest patch (the tool's indentation) and ``S`` the patches pressed in::
+the deepest patch (the tool's indentation) and ``S`` the patches pressed in, one connected
+group of them (8-neighbours on the grid) for each tool on the body, so that two hands each
+meet the law on their own::
 
     F_i = k_i x_max^n (1 + lam_i xdot_max) * x_i^n / sum_{j in S} x_j^n
 
@@ -39,6 +41,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import UnknownName
@@ -120,13 +123,14 @@ class TissueLayer:
         ny = max(1, int(np.ceil((yr[1] - yr[0]) / self.patch_size)))
         xs = 0.5 * (xr[0] + xr[1]) + (np.arange(nx) - (nx - 1) / 2) * self.patch_size
         ys = 0.5 * (yr[0] + yr[1]) + (np.arange(ny) - (ny - 1) / 2) * self.patch_size
-        centres, normals, regions = [], [], []
-        for x in xs:
-            for y in ys:
+        centres, normals, regions, cells = [], [], [], []
+        for ix, x in enumerate(xs):
+            for iy, y in enumerate(ys):
                 try:
                     region = scene.region_at(x, y)
                 except Exception:  # off the body: no tissue there
                     continue
+                cells.append((ix, iy))
                 centres.append(scene.surface_point(x, y))
                 normals.append(scene.surface_normal(x, y))
                 regions.append(region.name)
@@ -134,6 +138,8 @@ class TissueLayer:
         self.normals = np.array(normals)
         self.regions = tuple(regions)
         self.n = len(regions)
+        self._cells = tuple(np.array(cells, dtype=int).reshape(-1, 2).T)
+        self._grid = np.zeros((nx, ny), dtype=bool)
         self._k = np.array([scene.regions[r].tissue.stiffness for r in regions])
         self._n_exp = np.array([scene.regions[r].tissue.exponent for r in regions])
         self._lam = np.array([scene.regions[r].tissue.damping for r in regions])
@@ -208,13 +214,14 @@ class TissueLayer:
         force = np.zeros(self.n)
         pressed = x > 0.0
         if pressed.any():
-            deepest = int(np.argmax(x))
-            x_max, rate_max = x[deepest], rate[deepest]
             xn = x**self._n_exp
-            share = xn / xn[pressed].sum()
             k = self._k * self._factor
-            law = k * x_max ** self._n_exp[deepest] * (1.0 + self._lam * rate_max)
-            force = np.maximum(law, 0.0) * share
+            for group in self._groups(pressed):
+                deepest = group[int(np.argmax(x[group]))]
+                x_max, rate_max = x[deepest], rate[deepest]
+                damping = 1.0 + self._lam[group] * rate_max
+                law = k[group] * x_max ** self._n_exp[deepest] * damping
+                force[group] = np.maximum(law, 0.0) * (xn[group] / xn[group].sum())
             # past the tissue's thickness: bone / table, a stiff linear stop per patch
             force += _STOP_STIFFNESS * np.maximum(depth - self._thickness, 0.0)
         lifted = depth < 0.0
@@ -229,6 +236,20 @@ class TissueLayer:
         )
         self.state = PatchState(depth, rate, force)
         return self.state
+
+    def _groups(self, pressed: np.ndarray) -> list[np.ndarray]:
+        """The pressed patches in connected groups (8-neighbours on the grid), one per tool."""
+        index = np.flatnonzero(pressed)
+        if index.size == 1:
+            return [index]
+        grid = self._grid
+        grid[:] = False
+        grid[self._cells[0][index], self._cells[1][index]] = True
+        labels, count = ndimage.label(grid, structure=np.ones((3, 3), dtype=int))
+        if count == 1:
+            return [index]
+        of_patch = labels[self._cells[0][index], self._cells[1][index]]
+        return [index[of_patch == g] for g in range(1, count + 1)]
 
     @property
     def plate_force(self) -> float:

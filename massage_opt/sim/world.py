@@ -1,20 +1,27 @@
-"""The PyBullet world of the paper's experiment: the arm with its hand, the mannequin's soft
-tissue on its table, the wrist F/T sensor and the force plate.
+"""The PyBullet world of the paper's experiment: one or more arms with their hands, the
+mannequin's soft tissue on its table, each arm's wrist F/T sensor and the force plate.
 
-* The robot is the combined arm + FT 300-S + hand URDF (``robot.urdf_path``), its base at
-  ``scene.robot_base``. The arm is position controlled: each control period
-  :meth:`World.command` gives the state to reach at the end of the period, and the world
-  interpolates it (cubic Hermite on position and velocity) at the physics rate -- holding a
-  target for 8 ms and then jumping makes the wrist sensor ring (docs/measurements.md#pybullet).
-* The arm's link masses are scaled to the Zu7's 22 kg (the description's inertials sum to
+* Each robot is the combined arm + FT 300-S + hand URDF (``robot.urdf_path``). The first
+  arm's base is ``scene.robot_base``; a dual-arm station adds the others with their own
+  base poses (``more_arms``), each an :class:`ArmHandle` with its own joints, wrist sensor,
+  command interpolation and vibration module. The arms' bodies collide with each other
+  (PyBullet's default): two arms over one patient must not pass through each other.
+* An arm is position controlled: each control period :meth:`ArmHandle.command` gives the
+  state to reach at the end of the period, and the world interpolates it (cubic Hermite on
+  position and velocity) at the physics rate -- holding a target for 8 ms and then jumping
+  makes the wrist sensor ring (docs/measurements.md#pybullet).
+* Each arm's link masses are scaled to the Zu7's 22 kg (the description's inertials sum to
   about 92 kg, docs/facts.md#zu7-arm), and its joint servos are stiff.
-* The hand's ``vibration_joint`` is driven as a joint: :meth:`World.vibrate` switches a
+* The hand's ``vibration_joint`` is driven as a joint: :meth:`ArmHandle.vibrate` switches a
   sinusoid of the given frequency and amplitude on or off. Switching off fades the
   amplitude out over one vibration period (a real motor coasts down): a joint target that
   jumps from ``A sin(wt)`` to 0 in one physics step knocks the head into the tissue and
   reads as a single ~90 N wrist sample.
 * The tissue (:class:`massage_opt.sim.tissue.TissueLayer`) covers ``tissue_bounds``;
-  there is no other collision geometry on the patient side (the table is drawn only).
+  there is no other collision geometry on the patient side (the table is drawn only). The
+  force plate under it reads the sum of every hand's force.
+* What :class:`World` offers for one arm (``command``, ``wrist``, ``frame_pose``...) is the
+  first arm's, so single-arm code does not change.
 
 Physics runs at ``physics_rate`` (>= 1 kHz).
 """
@@ -26,8 +33,9 @@ import logging
 import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +43,7 @@ import pinocchio as pin
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import InvalidInput, UnknownName
 from massage_opt.model.body import Scene
+from massage_opt.model.robot import Robot
 from massage_opt.sim.display import require_display
 from massage_opt.sim.sensors import ForcePlate, ForceSample, WristSensor
 from massage_opt.sim.tissue import TissueLayer
@@ -48,19 +57,45 @@ POSITION_GAIN = 0.4
 VELOCITY_GAIN = 1.0
 VIBRATION_AMPLITUDE = 0.0018  # [m] inside the joint's +-2 mm range
 VIBRATION_FREQUENCY = 7.49  # [Hz] expert Table I
+HAND_FORCE = 200.0  # [N] hand joint servos (the vibration head's drive)
+GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
+PEDESTAL_RADIUS = 0.08  # [m] drawn under each arm's base in the GUI
+
+
+@dataclass
+class ArmStep:
+    """What one arm did over a control period.
+
+    Attributes:
+        name: The arm's name.
+        q: Measured joint positions (n,) [rad].
+        dq: Measured joint velocities (n,) [rad/s].
+        wrist: That arm's wrist sensor's held sample (world axes, bias removed).
+        contact: Norm of that arm's exact hand-tissue contact force at the end of the
+            period [N] (diagnostic).
+    """
+
+    name: str
+    q: np.ndarray
+    dq: np.ndarray
+    wrist: ForceSample
+    contact: float
 
 
 @dataclass
 class StepResult:
     """What one control period of the world produced.
 
+    ``q``, ``dq`` and ``wrist`` are the first arm's (as ``arms[0]``), for single-arm code.
+
     Attributes:
         t: Time at the end of the period [s].
-        q: Measured arm joint positions (n,) [rad].
-        dq: Measured arm joint velocities (n,) [rad/s].
-        wrist: The wrist sensor's held sample (world axes, bias removed).
-        plate: Force plate reading [N] (mean over the period).
+        q: Measured joint positions of the first arm (n,) [rad].
+        dq: Measured joint velocities of the first arm (n,) [rad/s].
+        wrist: The first arm's wrist sensor's held sample (world axes, bias removed).
+        plate: Force plate reading [N] (mean over the period; every hand's force).
         true_contact: Exact total tissue force at the end of the period [N] (diagnostic).
+        arms: Every arm's state, in :attr:`World.arms` order (the first included).
     """
 
     t: float
@@ -69,6 +104,7 @@ class StepResult:
     wrist: ForceSample
     plate: float
     true_contact: float
+    arms: tuple[ArmStep, ...]
 
 
 @contextlib.contextmanager
@@ -120,67 +156,61 @@ def _quat(rotation: np.ndarray) -> list[float]:
     return [q.x, q.y, q.z, q.w]
 
 
-class World:
-    """Robot, tissue and sensors in a PyBullet client.
+def _arm_specs(
+    more_arms: Sequence[tuple[str, Robot, pin.SE3, np.ndarray | None]],
+) -> list[tuple[str, Robot, pin.SE3, np.ndarray | None]]:
+    """``more_arms`` checked: each a (name, robot, base pose, q0 or None) tuple."""
+    out = []
+    for i, entry in enumerate(more_arms):
+        try:
+            name, robot, base, q0 = entry
+        except (TypeError, ValueError):
+            raise InvalidInput(f"more_arms[{i}]", entry, "(name, robot, base SE3, q0)") from None
+        if not isinstance(base, pin.SE3):
+            raise InvalidInput(f"more_arms[{i}] base", base, "a pinocchio.SE3 world pose")
+        out.append((name, robot, base, q0))
+    return out
+
+
+class ArmHandle:
+    """One arm of the world: its PyBullet body, joints, wrist sensor, command interpolation
+    and vibration module. Made by :class:`World` (``World.arms``, ``World.arm(name)``).
 
     Args:
+        world: The world the arm lives in (its client, clock and tissue).
+        name: The arm's name (unique in the world).
         robot: :class:`massage_opt.model.robot.Robot`.
-        scene: :class:`massage_opt.model.body.Scene`.
-        gui: Open the PyBullet GUI instead of DIRECT.
-        physics_rate: Physics steps per second [Hz] (>= 1000).
-        control_period: Period of :meth:`step` [s] (a multiple of the physics step).
-        tissue_bounds: ((x_min, x_max), (y_min, y_max)) world area [m] the tissue covers;
-            default: a 0.2 m square around the scene's first target.
-        patch_size: Tissue grid spacing [m].
-        q0: Initial arm configuration [rad] (default ``robot.q_home``).
-        seed: Seed of the sensor noise.
+        base: World pose of the arm's base (translation [m]).
+        q0: Initial configuration [rad] (default ``robot.q_home``).
+        seed: Seed of the arm's wrist sensor noise.
+
+    Attributes:
+        name: The arm's name.
+        robot: Its robot model.
+        base: World pose of its base.
+        body: PyBullet body id.
+        arm_joints: PyBullet indices of the arm joints, in ``robot.joint_names`` order.
+        hand_joints: PyBullet indices of the hand's movable joints by name.
+        payload_mass: Mass below the wrist sensor [kg] (sensor and hand).
+        wrist: Its FT 300-S.
     """
 
     def __init__(
         self,
-        robot: Any,
-        scene: Scene,
-        gui: bool = False,
-        physics_rate: float = 1000.0,
-        *,
-        control_period: float = SERVO_PERIOD,
-        tissue_bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
-        patch_size: float = 0.03,
-        q0: np.ndarray | None = None,
-        seed: int = 0,
+        world: World,
+        name: str,
+        robot: Robot,
+        base: pin.SE3,
+        q0: np.ndarray | None,
+        seed: int,
     ) -> None:
-        import pybullet as p
-
-        self._p = p
-        rate = positive("physics_rate", physics_rate)
-        if rate < 1000.0:
-            raise InvalidInput("physics_rate", physics_rate, ">= 1000 Hz (stable tissue contact)")
-        self.physics_dt = 1.0 / rate
-        self.control_period = positive("control_period", control_period)
-        sub = self.control_period / self.physics_dt
-        if abs(sub - round(sub)) > 1e-6:
-            raise InvalidInput(
-                "control_period",
-                control_period,
-                f"a multiple of the physics step {self.physics_dt} s",
-            )
-        self.substeps = int(round(sub))
+        p, cid = world._p, world.client
+        self._world = world
+        self._p, self._client = p, cid
+        self.name = name
         self.robot = robot
-        self.scene = scene
-        if gui:
-            require_display()  # else PyBullet exit(1)s: "cannot connect to X server"
-        with _quiet_stdout():  # PyBullet's C code prints its build time and URDF merges
-            self.client = p.connect(p.GUI if gui else p.DIRECT)
-        cid = self.client
-        p.setGravity(0, 0, -9.81, physicsClientId=cid)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.physics_dt,
-            numSubSteps=0,
-            numSolverIterations=10,
-            physicsClientId=cid,
-        )
-        base = scene.robot_base
-        with _quiet_stdout():
+        self.base = pin.SE3(base)  # a copy: the caller's pose may change afterwards
+        with _quiet_stdout():  # PyBullet's C code prints its URDF merges
             self.body = p.loadURDF(
                 str(robot.urdf_path),
                 list(base.translation),
@@ -192,39 +222,33 @@ class World:
         self._index_joints()
         self._scale_arm_mass()
         n = len(self.arm_joints)
-        q_init = robot.q_home if q0 is None else finite_array("q0", q0, (n,))
+        label = "q0" if not world.arms else f"q0 of arm {name!r}"
+        q_init = robot.q_home if q0 is None else finite_array(label, q0, (n,))
         for j, qi in zip(self.arm_joints, q_init, strict=True):
             p.resetJointState(self.body, j, float(qi), 0.0, physicsClientId=cid)
         self._q_from = np.array(q_init, float)
         self._dq_from = np.zeros(n)
         self._q_to = self._q_from.copy()
         self._dq_to = np.zeros(n)
-        if tissue_bounds is None:
-            target = next(iter(scene.targets.values())).position
-            tissue_bounds = (
-                (target[0] - 0.1, target[0] + 0.1),
-                (target[1] - 0.1, target[1] + 0.1),
-            )
-        self.tissue = TissueLayer(
-            cid, scene, tissue_bounds[0], tissue_bounds[1], patch_size=patch_size
-        )
-        if gui:
-            self._draw_table()
+        self._q_now, self._dq_now = self._q_from, self._dq_from  # interpolated, this substep
+        # constant servo settings, built once (step() sends them every physics step)
+        self._forces = [SERVO_FORCE] * n
+        self._kp = [POSITION_GAIN] * n
+        self._kd = [VELOCITY_GAIN] * n
+        self._vib_joint = self.hand_joints.get("vibration_joint")
         self.wrist = WristSensor(seed=seed)
-        self.plate = ForcePlate(seed=seed + 1)
-        self.t = 0.0
         self._vib_on = False
         self._vib_frequency = VIBRATION_FREQUENCY
         self._vib_amplitude = VIBRATION_AMPLITUDE
         self._vib_t0 = 0.0
         self._vib_off_at: float | None = None  # start of the fade-out [s] (None: no fade)
-        self._body_offset = np.zeros(3)
-        # A desired force that replaces the plan's (fault injection); read by simulate().
-        self.last: StepResult | None = None
+
+    def __repr__(self) -> str:
+        return f"ArmHandle({self.name!r}, {self.robot.name!r}, body={self.body})"
 
     # -- set-up helpers ------------------------------------------------------------------------
     def _index_joints(self) -> None:
-        p, cid = self._p, self.client
+        p, cid = self._p, self._client
         by_name = {}
         for j in range(p.getNumJoints(self.body, physicsClientId=cid)):
             info = p.getJointInfo(self.body, j, physicsClientId=cid)
@@ -240,12 +264,12 @@ class World:
                 j,
                 p.POSITION_CONTROL,
                 targetPosition=0.0,
-                force=200.0,
+                force=HAND_FORCE,
                 positionGain=0.5,
                 velocityGain=1.0,
                 physicsClientId=cid,
             )
-        self._fk_data = self.robot.model.createData()
+        self._fk_data = self.robot.model.createData()  # its own: two arms may share a Robot
         self._sensor_fid = self.robot.model.getFrameId(self.robot.sensor_frame)
         if self._sensor_fid >= len(self.robot.model.frames):
             raise UnknownName(
@@ -254,7 +278,7 @@ class World:
         self.payload_mass = _payload_mass(self.robot.urdf_path, self.robot.sensor_frame)
 
     def _scale_arm_mass(self) -> None:
-        p, cid = self._p, self.client
+        p, cid = self._p, self._client
         # the last arm link carries the merged sensor and hand: leave its mass alone
         arm_links = sorted(self.arm_joints)[:-1]
         masses = [p.getDynamicsInfo(self.body, j, physicsClientId=cid)[0] for j in arm_links]
@@ -273,46 +297,40 @@ class World:
                 physicsClientId=cid,
             )
 
-    def _draw_table(self) -> None:
-        p, cid = self._p, self.client
-        h = self.scene.table_height
-        (cx, cy), (hx, hy) = self.scene.table_center, self.scene.table_half_extents
-        vis = p.createVisualShape(
-            p.GEOM_BOX,
-            halfExtents=[hx, hy, h / 2],
-            rgbaColor=[0.6, 0.6, 0.65, 1],
-            physicsClientId=cid,
-        )
-        p.createMultiBody(0, -1, vis, [cx, cy, h / 2], physicsClientId=cid)
-
     # -- reading -------------------------------------------------------------------------------
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured arm joint positions [rad] and velocities [rad/s]."""
-        s = self._p.getJointStates(self.body, self.arm_joints, physicsClientId=self.client)
+        s = self._p.getJointStates(self.body, self.arm_joints, physicsClientId=self._client)
         return np.array([x[0] for x in s]), np.array([x[1] for x in s])
 
     def frame_pose(self, frame: str, q: np.ndarray | None = None) -> pin.SE3:
         """World pose of a robot frame (tool, sensor...) at the measured (or given) arm
-        configuration, by Pinocchio forward kinematics from the base pose."""
+        configuration, by Pinocchio forward kinematics from this arm's base."""
         model, data = self.robot.model, self._fk_data
         fid = model.getFrameId(frame)
         if fid >= len(model.frames):
             raise UnknownName("frame", frame, [f.name for f in model.frames])
         q = self.joint_state()[0] if q is None else q
         pin.framesForwardKinematics(model, data, q)
-        return self.scene.robot_base * data.oMf[fid]
+        return self.base * data.oMf[fid]
 
     def contact_force(self) -> np.ndarray:
-        """Total force the patient exerts on the robot, world axes (3,) [N]: the normal and
-        friction forces of every contact between the hand and the tissue."""
-        p = self._p
-        total = np.zeros(3)
-        for c in p.getContactPoints(self.body, self.tissue.body, physicsClientId=self.client):
+        """Total force the patient exerts on this arm, world axes (3,) [N]: the normal and
+        friction forces of every contact between its hand and the tissue."""
+        return np.array(self._contact_xyz())
+
+    def _contact_xyz(self) -> tuple[float, float, float]:
+        # Plain floats, not a NumPy sum: a palm on the tissue has tens of contact points,
+        # and this runs every period and every wrist sample (same IEEE sums either way).
+        fx = fy = fz = 0.0
+        tissue = self._world.tissue.body
+        for c in self._p.getContactPoints(self.body, tissue, physicsClientId=self._client):
             # contact normal points from B (tissue) to A (robot)
-            total += (
-                c[9] * np.asarray(c[7]) + c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
-            )
-        return total
+            fn, n, f1, d1, f2, d2 = c[9], c[7], c[10], c[11], c[12], c[13]
+            fx += fn * n[0] + f1 * d1[0] + f2 * d2[0]
+            fy += fn * n[1] + f1 * d1[1] + f2 * d2[1]
+            fz += fn * n[2] + f1 * d1[2] + f2 * d2[2]
+        return fx, fy, fz
 
     def _raw_wrist(
         self, q: np.ndarray, ddq: np.ndarray, dq: np.ndarray
@@ -331,12 +349,11 @@ class World:
         acc = pin.getFrameClassicalAcceleration(
             model, data, self._sensor_fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         ).linear
-        rot = self.scene.robot_base.rotation @ data.oMf[self._sensor_fid].rotation
-        acc_world = self.scene.robot_base.rotation @ acc
-        gravity = np.array([0.0, 0.0, -9.81])
+        rot = self.base.rotation @ data.oMf[self._sensor_fid].rotation
+        acc_world = self.base.rotation @ acc
         # force on the payload from the sensor = m a - m g - F_contact; the sensor reports
         # the force the tool side exerts on it, i.e. the opposite
-        force_world = self.contact_force() - self.payload_mass * (acc_world - gravity)
+        force_world = self.contact_force() - self.payload_mass * (acc_world - GRAVITY)
         return rot.T @ force_world, rot
 
     # -- commanding ----------------------------------------------------------------------------
@@ -357,13 +374,20 @@ class World:
             if a > 0.002:
                 raise InvalidInput("amplitude", amplitude, "<= 0.002 m (vibration_joint range)")
             self._vib_amplitude = a
+        t = self._world.t
         if on and not self._vib_on:
-            if self._vib_off_at is None or self._fade(self.t) <= 0.0:
-                self._vib_t0 = self.t  # a fresh start (a fade in progress keeps its phase)
+            if self._vib_off_at is None or self._fade(t) <= 0.0:
+                self._vib_t0 = t  # a fresh start (a fade in progress keeps its phase)
             self._vib_off_at = None
         elif not on and self._vib_on:
-            self._vib_off_at = self.t  # fade out over one vibration period
+            self._vib_off_at = t  # fade out over one vibration period
         self._vib_on = bool(on)
+
+    @property
+    def vibrating(self) -> bool:
+        """Whether the vibration module is switched on (after switch-off its amplitude still
+        fades out over one vibration period)."""
+        return self._vib_on
 
     def _fade(self, t: float) -> float:
         """Amplitude factor [-] of the vibration at time ``t`` [s]: 1 while on, a raised
@@ -392,83 +416,295 @@ class World:
             rate += dfade * a * math.sin(w * tv)
         return target, rate
 
-    @property
-    def vibrating(self) -> bool:
-        """Whether the vibration module is switched on (after switch-off its amplitude still
-        fades out over one vibration period)."""
-        return self._vib_on
-
-    def step(self) -> StepResult:
-        """Advance one control period (``substeps`` physics steps) and read the sensors."""
-        p, cid = self._p, self.client
-        T = self.control_period
+    # -- one physics step (called by World.step) -------------------------------------------------
+    def _drive(self, h: tuple[float, ...], t_next: float) -> None:
+        """Send the servo targets for the physics step ending at ``t_next`` [s]: the cubic
+        Hermite point ``h`` (:func:`_hermite`) between the period's two commands, and the
+        vibration joint's target."""
+        p, cid = self._p, self._client
         q0, dq0, q1, dq1 = self._q_from, self._dq_from, self._q_to, self._dq_to
-        forces = [SERVO_FORCE] * len(self.arm_joints)
-        kp = [POSITION_GAIN] * len(self.arm_joints)
-        kd = [VELOCITY_GAIN] * len(self.arm_joints)
-        vib = self.hand_joints.get("vibration_joint")
-        wrist = self.wrist.sample
-        for k in range(1, self.substeps + 1):
-            s = k / self.substeps
-            # cubic Hermite between the previous and the new command
-            h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-            h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-            q = h00 * q0 + h10 * T * dq0 + h01 * q1 + h11 * T * dq1
-            dh00, dh10 = (6 * s**2 - 6 * s) / T, 3 * s**2 - 4 * s + 1
-            dh01, dh11 = (-6 * s**2 + 6 * s) / T, 3 * s**2 - 2 * s
-            dq = dh00 * q0 + dh10 * dq0 + dh01 * q1 + dh11 * dq1
-            p.setJointMotorControlArray(
+        q = h[0] * q0 + h[1] * dq0 + h[2] * q1 + h[3] * dq1
+        dq = h[4] * q0 + h[5] * dq0 + h[6] * q1 + h[7] * dq1
+        self._q_now, self._dq_now = q, dq
+        p.setJointMotorControlArray(
+            self.body,
+            self.arm_joints,
+            p.POSITION_CONTROL,
+            targetPositions=list(q),
+            targetVelocities=list(dq),
+            forces=self._forces,
+            positionGains=self._kp,
+            velocityGains=self._kd,
+            physicsClientId=cid,
+        )
+        if self._vib_joint is not None:
+            target, rate = self._vibration_target(t_next)
+            p.setJointMotorControl2(
                 self.body,
-                self.arm_joints,
+                self._vib_joint,
                 p.POSITION_CONTROL,
-                targetPositions=list(q),
-                targetVelocities=list(dq),
-                forces=forces,
-                positionGains=kp,
-                velocityGains=kd,
+                targetPosition=target,
+                targetVelocity=rate,
+                force=HAND_FORCE,
+                positionGain=0.5,
+                velocityGain=1.0,
                 physicsClientId=cid,
             )
-            if vib is not None:
-                target, rate = self._vibration_target(self.t + self.physics_dt)
-                p.setJointMotorControl2(
-                    self.body,
-                    vib,
-                    p.POSITION_CONTROL,
-                    targetPosition=target,
-                    targetVelocity=rate,
-                    force=200.0,
-                    positionGain=0.5,
-                    velocityGain=1.0,
-                    physicsClientId=cid,
-                )
-            self.tissue.step()
-            p.stepSimulation(physicsClientId=cid)
-            self.t += self.physics_dt
-            self.plate.accumulate(self._plate_now())
-            if self.wrist.due(self.t):
-                ddq = ((12 * s - 6) * (q0 - q1) / T + (6 * s - 4) * dq0 + (6 * s - 2) * dq1) / T
-                raw, rot = self._raw_wrist(q, ddq, dq)
-                wrist = self.wrist.update(self.t, raw, rot)
-        # the period's target is reached: without a new command the arm holds it
+
+    def _sense(self, t: float, s: float, period: float) -> None:
+        """Feed the wrist sensor at time ``t`` [s], fraction ``s`` [-] through the control
+        ``period`` [s], if a sample is due (reading the simulator costs)."""
+        if not self.wrist.due(t):
+            return
+        q0, dq0, q1, dq1 = self._q_from, self._dq_from, self._q_to, self._dq_to
+        T = period
+        ddq = ((12 * s - 6) * (q0 - q1) / T + (6 * s - 4) * dq0 + (6 * s - 2) * dq1) / T
+        raw, rot = self._raw_wrist(self._q_now, ddq, self._dq_now)
+        self.wrist.update(t, raw, rot)
+
+    def _finish(self) -> ArmStep:
+        """Close the period: the target is reached and held without a new command."""
         self._q_from, self._dq_from = self._q_to, self._dq_to
-        qm, dqm = self.joint_state()
-        plate = self.plate.read(self.t)
-        self.last = StepResult(self.t, qm, dqm, wrist, plate, self._plate_now())
+        q, dq = self.joint_state()
+        return ArmStep(self.name, q, dq, self.wrist.sample, math.hypot(*self._contact_xyz()))
+
+
+def _hermite(s: float, period: float) -> tuple[float, ...]:
+    """Cubic Hermite weights at fraction ``s`` [-] of a ``period`` [s]: position
+    ``q = h0 q0 + h1 dq0 + h2 q1 + h3 dq1`` and velocity ``dq = h4 q0 + ... + h7 dq1``
+    between the states (q0, dq0) and (q1, dq1) at the period's ends."""
+    T = period
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    dh00, dh10 = (6 * s**2 - 6 * s) / T, 3 * s**2 - 4 * s + 1
+    dh01, dh11 = (-6 * s**2 + 6 * s) / T, 3 * s**2 - 2 * s
+    return (h00, h10 * T, h01, h11 * T, dh00, dh10, dh01, dh11)
+
+
+class World:
+    """Robots, tissue and sensors in a PyBullet client.
+
+    The first arm stands at ``scene.robot_base``; ``more_arms`` adds others (a dual-arm
+    station). The single-arm API (``command``, ``wrist``, ``frame_pose``, ``body``...) is the
+    first arm's; :attr:`arms` and :meth:`arm` reach every arm.
+
+    Args:
+        robot: :class:`massage_opt.model.robot.Robot` of the first arm.
+        scene: :class:`massage_opt.model.body.Scene`.
+        gui: Open the PyBullet GUI instead of DIRECT.
+        physics_rate: Physics steps per second [Hz] (>= 1000).
+        control_period: Period of :meth:`step` [s] (a multiple of the physics step).
+        tissue_bounds: ((x_min, x_max), (y_min, y_max)) world area [m] the tissue covers;
+            default: a 0.2 m square around the scene's first target.
+        patch_size: Tissue grid spacing [m].
+        q0: Initial configuration of the first arm [rad] (default ``robot.q_home``).
+        seed: Seed of the sensor noise (the first arm's wrist ``seed``, the plate
+            ``seed + 1``, arm ``i``'s wrist ``seed + 2 i``).
+        more_arms: The other arms, each ``(name, robot, base, q0)``: its name, its
+            :class:`~massage_opt.model.robot.Robot`, the world pose of its base and its
+            initial configuration [rad] (None: ``robot.q_home``).
+        first_arm_name: Name of the first arm.
+
+    Raises:
+        InvalidInput: A bad rate or period, a malformed arm entry, or two arms of one name.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        scene: Scene,
+        gui: bool = False,
+        physics_rate: float = 1000.0,
+        *,
+        control_period: float = SERVO_PERIOD,
+        tissue_bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
+        patch_size: float = 0.03,
+        q0: np.ndarray | None = None,
+        seed: int = 0,
+        more_arms: Sequence[tuple[str, Robot, pin.SE3, np.ndarray | None]] = (),
+        first_arm_name: str = "arm",
+    ) -> None:
+        import pybullet as p
+
+        self._p = p
+        rate = positive("physics_rate", physics_rate)
+        if rate < 1000.0:
+            raise InvalidInput("physics_rate", physics_rate, ">= 1000 Hz (stable tissue contact)")
+        self.physics_dt = 1.0 / rate
+        self.control_period = positive("control_period", control_period)
+        sub = self.control_period / self.physics_dt
+        if abs(sub - round(sub)) > 1e-6:
+            raise InvalidInput(
+                "control_period",
+                control_period,
+                f"a multiple of the physics step {self.physics_dt} s",
+            )
+        self.substeps = int(round(sub))
+        # the interpolation weights are the same every period: computed once
+        self._hermite = [
+            _hermite(k / self.substeps, self.control_period) for k in range(1, self.substeps + 1)
+        ]
+        specs = [(first_arm_name, robot, scene.robot_base, q0), *_arm_specs(more_arms)]
+        names = [s[0] for s in specs]
+        if not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
+            raise InvalidInput("arm names", names, "unique non-empty strings")
+        self.scene = scene
+        if gui:
+            require_display()  # else PyBullet exit(1)s: "cannot connect to X server"
+        with _quiet_stdout():  # PyBullet's C code prints its build time
+            self.client = p.connect(p.GUI if gui else p.DIRECT)
+        cid = self.client
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.physics_dt,
+            numSubSteps=0,
+            numSolverIterations=10,
+            physicsClientId=cid,
+        )
+        self.t = 0.0
+        self.arms: list[ArmHandle] = []
+        try:  # a bad q0 or URDF must not leave the client connected
+            for i, (name, arm_robot, base, arm_q0) in enumerate(specs):
+                self.arms.append(ArmHandle(self, name, arm_robot, base, arm_q0, seed + 2 * i))
+            if tissue_bounds is None:
+                target = next(iter(scene.targets.values())).position
+                tissue_bounds = (
+                    (target[0] - 0.1, target[0] + 0.1),
+                    (target[1] - 0.1, target[1] + 0.1),
+                )
+            self.tissue = TissueLayer(
+                cid, scene, tissue_bounds[0], tissue_bounds[1], patch_size=patch_size
+            )
+        except BaseException:
+            self.close()
+            raise
+        self._by_name = {a.name: a for a in self.arms}
+        if gui:
+            self._draw_station()
+        self.plate = ForcePlate(seed=seed + 1)
+        self._body_offset = np.zeros(3)
+        self.last: StepResult | None = None  # the latest step's result
+
+    def _draw_station(self) -> None:
+        """Draw (no collision) the table and a pedestal under each arm's base."""
+        p, cid = self._p, self.client
+        h = self.scene.table_height
+        (cx, cy), (hx, hy) = self.scene.table_center, self.scene.table_half_extents
+        vis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[hx, hy, h / 2],
+            rgbaColor=[0.6, 0.6, 0.65, 1],
+            physicsClientId=cid,
+        )
+        p.createMultiBody(0, -1, vis, [cx, cy, h / 2], physicsClientId=cid)
+        for arm in self.arms:
+            x, y, z = arm.base.translation
+            if z <= 0.0:  # a base on the floor needs none
+                continue
+            vis = p.createVisualShape(
+                p.GEOM_CYLINDER,
+                radius=PEDESTAL_RADIUS,
+                length=z,
+                rgbaColor=[0.35, 0.35, 0.4, 1],
+                physicsClientId=cid,
+            )
+            p.createMultiBody(0, -1, vis, [x, y, z / 2], physicsClientId=cid)
+
+    # -- the arms ------------------------------------------------------------------------------
+    def arm(self, name: str) -> ArmHandle:
+        """The arm called ``name``; :class:`UnknownName` if there is none."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise UnknownName("arm", name, self._by_name) from None
+
+    # The first arm's parts, as a single-arm world had them.
+    robot = property(lambda self: self.arms[0].robot, doc="The first arm's robot.")
+    body = property(lambda self: self.arms[0].body, doc="The first arm's PyBullet body id.")
+    arm_joints = property(
+        lambda self: self.arms[0].arm_joints, doc="The first arm's PyBullet joint indices."
+    )
+    hand_joints = property(
+        lambda self: self.arms[0].hand_joints, doc="The first arm's hand joint indices by name."
+    )
+    payload_mass = property(
+        lambda self: self.arms[0].payload_mass, doc="Mass below the first arm's sensor [kg]."
+    )
+
+    @property
+    def wrist(self) -> WristSensor:
+        """The first arm's wrist sensor (the faults poke it; it may be replaced)."""
+        return self.arms[0].wrist
+
+    @wrist.setter
+    def wrist(self, sensor: WristSensor) -> None:
+        self.arms[0].wrist = sensor
+
+    @property
+    def vibrating(self) -> bool:
+        """Whether the first arm's vibration module is switched on."""
+        return self.arms[0].vibrating
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The first arm's measured joint positions [rad] and velocities [rad/s]."""
+        return self.arms[0].joint_state()
+
+    def frame_pose(self, frame: str, q: np.ndarray | None = None) -> pin.SE3:
+        """World pose of a frame of the first arm (:meth:`ArmHandle.frame_pose`)."""
+        return self.arms[0].frame_pose(frame, q)
+
+    def contact_force(self) -> np.ndarray:
+        """Force the patient exerts on the first arm's hand, world axes (3,) [N]."""
+        return self.arms[0].contact_force()
+
+    def command(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """The first arm's state [rad, rad/s] to reach at the end of the next period."""
+        self.arms[0].command(q, dq)
+
+    def vibrate(
+        self, on: bool, frequency: float | None = None, amplitude: float | None = None
+    ) -> None:
+        """Switch the first arm's vibration module (:meth:`ArmHandle.vibrate`)."""
+        self.arms[0].vibrate(on, frequency, amplitude)
+
+    # -- stepping ------------------------------------------------------------------------------
+    def step(self) -> StepResult:
+        """Advance one control period (``substeps`` physics steps) with every arm and read
+        the sensors: each arm follows its own command, the tissue and the physics step once
+        per physics step."""
+        p, cid = self._p, self.client
+        arms, tissue, plate = self.arms, self.tissue, self.plate
+        T, dt = self.control_period, self.physics_dt
+        for k, h in enumerate(self._hermite, start=1):
+            for arm in arms:
+                arm._drive(h, self.t + dt)
+            tissue.step()
+            p.stepSimulation(physicsClientId=cid)
+            self.t += dt
+            # the patches' force as applied for the step just taken (the state read before it)
+            plate.accumulate(tissue.plate_force)
+            s = k / self.substeps
+            for arm in arms:
+                arm._sense(self.t, s, T)
+        steps = tuple(arm._finish() for arm in arms)
+        first = steps[0]
+        reading = plate.read(self.t)
+        self.last = StepResult(
+            self.t, first.q, first.dq, first.wrist, reading, tissue.plate_force, steps
+        )
         return self.last
 
     def tare(self, settle: float = 0.2, average: float = 0.1) -> None:
-        """Hold the current command for ``settle`` [s], then take the wrist sensor's bias
+        """Hold the current commands for ``settle`` [s], then take every wrist sensor's bias
         over ``average`` [s] (out of contact, as before a real session)."""
         for _ in range(int(round(settle / self.control_period))):
             self.step()
-        self.wrist._bias, self.wrist._bias_samples = None, []
+        for arm in self.arms:
+            arm.wrist._bias, arm.wrist._bias_samples = None, []
         for _ in range(max(1, int(round(average / self.control_period)))):
             self.step()
-        self.wrist.calibrate()
-
-    def _plate_now(self) -> float:
-        # The patches' force as applied for the step just taken (the state read before it).
-        return self.tissue.plate_force
+        for arm in self.arms:
+            arm.wrist.calibrate()
 
     # -- faults ----------------------------------------------------------------------------------
     def set_region_stiffness(self, region: str, factor: float) -> None:
@@ -504,4 +740,4 @@ class World:
         self.close()
 
 
-__all__ = ["StepResult", "World"]
+__all__ = ["ArmHandle", "ArmStep", "StepResult", "World"]

@@ -37,6 +37,9 @@ class Technique:
             window is while the module runs.
         learn: Learn a feed-forward from cycle to cycle by default (the push: a stroke
             meets the same tissue every cycle).
+        alternate: On a two-arm station the hands take turns, half a cycle apart (the
+            beat: two fists strike alternately); the technique's frequency is then the
+            combined rate, each arm's cycle twice as long.
     """
 
     name: str
@@ -46,13 +49,15 @@ class Technique:
     position_mode: bool = False
     vibration: bool = False
     learn: bool = False
+    alternate: bool = False
 
 
 #: Every technique by name, in the order of the seed paper's tables.
 TECHNIQUE_REGISTRY: dict[str, Technique] = {
     t.name: t
     for t in (
-        Technique("beat", BeatProfile, "strike", stroke=True, position_mode=True),
+        Technique("beat", BeatProfile, "strike", stroke=True, position_mode=True,
+                  alternate=True),
         Technique("press", PressProfile, "normal"),
         Technique("push", PushProfile, "sweep", stroke=True, learn=True),
         Technique("vibrate", VibrateProfile, "hold", vibration=True),

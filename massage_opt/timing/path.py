@@ -30,6 +30,9 @@ class JointPath:
             geometric path. With ``t``, Ruckig retiming follows this timing.
         dq: Joint velocities at the knots (N, n) [rad/s] of a timed plan, or None.
         ddq: Joint accelerations at the knots (N, n) [rad/s^2] of a timed plan, or None.
+        jerk: Joint jerk over each interval (N-1, n) [rad/s^3] of a timed plan with ``dq``
+            and ``ddq`` (the OCP's piecewise-cubic motion, exact between the knots), or
+            None.
         joint_names: Joint names (may be empty: then the limits' names are used).
         meta: JSON-serializable diagnostics carried into the trajectory.
         info: What the path is for (the plan's :class:`PlanInfo`), carried into the
@@ -42,6 +45,7 @@ class JointPath:
     t: np.ndarray | None = None
     dq: np.ndarray | None = None
     ddq: np.ndarray | None = None
+    jerk: np.ndarray | None = None
     joint_names: tuple[str, ...] = ()
     meta: dict = field(default_factory=dict)
     info: PlanInfo | None = None
@@ -60,6 +64,10 @@ class JointPath:
                 if t is None:
                     raise InvalidInput(name, "given without t", "knot times t with dq/ddq")
                 object.__setattr__(self, name, finite_array(name, value, (N, n)))
+        if self.jerk is not None:
+            if self.dq is None or self.ddq is None:
+                raise InvalidInput("jerk", "given without dq and ddq", "dq, ddq and t with it")
+            object.__setattr__(self, "jerk", finite_array("jerk", self.jerk, (N - 1, n)))
         f_d = None if self.f_d is None else finite_array("f_d", self.f_d, (N,))
         if self.s is not None:
             s = finite_array("s", self.s, (N,))
@@ -130,6 +138,7 @@ class JointPath:
             t=None,
             dq=None,
             ddq=None,
+            jerk=None,
         )
 
     def force(self, s: np.ndarray) -> np.ndarray:
@@ -161,7 +170,7 @@ def as_path(path_or_plan: Any, n: int | None = None) -> JointPath:
     elif isinstance(path_or_plan, Plan):
         plan = path_or_plan
         path = JointPath(
-            q=plan.q, f_d=plan.f_d, t=plan.t, dq=plan.dq, ddq=plan.ddq,
+            q=plan.q, f_d=plan.f_d, t=plan.t, dq=plan.dq, ddq=plan.ddq, jerk=plan.jerk,
             joint_names=plan.joint_names, meta=dict(plan.meta), info=plan.info,
         )  # fmt: skip
     elif hasattr(path_or_plan, "q"):

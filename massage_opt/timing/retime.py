@@ -14,7 +14,7 @@ from massage_opt._validate import positive
 from massage_opt.errors import InexactTiming, InvalidInput
 from massage_opt.model.limits import JointLimits
 from massage_opt.timing.path import JointPath, as_path
-from massage_opt.timing.ruckig_retime import through_waypoints, track
+from massage_opt.timing.ruckig_retime import JointState, through_waypoints, track
 from massage_opt.timing.toppra_retime import DEFAULT_GRID, ToolSpeedLimit, toppra_samples
 from massage_opt.timing.trajectory import Trajectory, validate_period
 from massage_opt.units import SERVO_PERIOD
@@ -198,20 +198,27 @@ def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -
     q, dq, ddq = reference(path, tau)
     dq, ddq = dq * c, ddq * c**2
     f_d = np.interp(tau, t_knots, path.f_d) if path.f_d is not None else np.zeros(k + 1)
-    tracked = track(q, dq, ddq, limits, period)
-    states, extra, lag = tracked.states, tracked.settle_samples, tracked.max_lag
+    if path.jerk is not None and abs(c - 1.0) <= 1e-12 and _within(q, dq, ddq, limits, period):
+        # an OCP's plan at its own timing is already a jerk-limited motion: its exact
+        # samples are the trajectory (following them with Ruckig only risks a lag where
+        # the plan runs at its limits and leaves no room to catch up)
+        states, extra, lag, mode, at_rest = JointState(q, dq, ddq), 0, 0.0, "sample plan", False
+    else:
+        tracked = track(q, dq, ddq, limits, period)
+        states, extra, lag = tracked.states, tracked.settle_samples, tracked.max_lag
+        mode, at_rest = "track plan timing", tracked.end_at_rest
     f_d = np.r_[f_d, np.full(extra, f_d[-1])]
     n_out = len(states.q)
     info = {
         "method": "ruckig",
-        "mode": "track plan timing",
+        "mode": mode,
         "plan_duration": span,
         "requested_duration": duration,
         "time_scale": 1.0 / c,
         "target_duration": k * period,
         "settle_samples": extra,
         "max_lag": lag,
-        "end_at_rest": tracked.end_at_rest,
+        "end_at_rest": at_rest,
         "exact": bool(extra == 0 and lag <= 1e-6),
         "duration": (n_out - 1) * period,
     }
@@ -228,13 +235,35 @@ def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -
     )
 
 
+def _within(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, limits: JointLimits,
+            period: float, tol: float = 1e-9) -> bool:  # fmt: skip
+    """Whether samples keep the position bounds and the velocity, acceleration and (finite
+    difference) jerk limits, within a relative ``tol``."""
+    up = 1.0 + tol
+    jerk = np.diff(ddq, axis=0) / period
+    return bool(
+        np.all(q >= limits.lower - tol) and np.all(q <= limits.upper + tol)
+        and np.all(np.abs(dq) <= limits.velocity * up)
+        and np.all(np.abs(ddq) <= limits.acceleration * up)
+        and np.all(np.abs(jerk) <= limits.jerk * up)
+    )  # fmt: skip
+
+
 def reference(path: JointPath, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """States of a timed plan at plan times ``tau`` [s from its first knot]: quintic Hermite
-    through (q, dq, ddq) when given, cubic Hermite with dq, else a cubic spline (periodic
-    for a periodic path)."""
+    """States of a timed plan at plan times ``tau`` [s from its first knot]: the exact
+    piecewise-cubic motion when the path has its jerk (an OCP's plan: a quintic through the
+    same knots would ask for more jerk between them than the plan used), a quintic Hermite
+    through (q, dq, ddq), a cubic Hermite with dq, else a cubic spline (periodic for a
+    periodic path)."""
     if path.t is None:
         raise InvalidInput("path", "a path without knot times t", "a timed plan (JointPath t=...)")
     t = path.t - path.t[0]
+    if path.jerk is not None and path.dq is not None and path.ddq is not None:
+        k = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2)
+        h = (tau - t[k])[:, None]
+        q0, v0, a0, j = path.q[k], path.dq[k], path.ddq[k], path.jerk[k]
+        return (q0 + v0 * h + a0 * h**2 / 2 + j * h**3 / 6, v0 + a0 * h + j * h**2 / 2,
+                a0 + j * h)  # fmt: skip
     if path.dq is not None and path.ddq is not None:
         polys = [
             BPoly.from_derivatives(t, np.stack([path.q[:, j], path.dq[:, j], path.ddq[:, j]], 1))

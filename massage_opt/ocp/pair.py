@@ -1,0 +1,219 @@
+"""Two arms in one OCP: each arm's technique OCP declared in one shared ``Opti``, coupled by
+the least distance between the arms.
+
+Each arm keeps the whole of its own OCP (:func:`~massage_opt.ocp.build.build_ocp`: limits,
+template, skin and the links' clearances); the pair adds, at every knot, that the spheres
+covering one arm (:class:`~massage_opt.model.collision.SphereCover`, conservative: their
+distance never exceeds the geometries') stay ``min_distance`` [m] from the other's. Only
+the sphere pairs that come within :data:`NEAR` of each other on the starting paths are
+constrained (a link near the base never meets the other arm); the final trajectory is
+checked independently, on every 8 ms sample, with the exact geometry
+(:class:`~massage_opt.model.collision.StationGeometry`). The objective is the sum of the
+arms'; both arms share the period (the knot interval is one parameter per arm, set alike).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from massage_opt.errors import InvalidInput
+from massage_opt.model.collision import MIN_DISTANCE
+from massage_opt.model.spheres import SphereCover
+from massage_opt.ocp.build import OCP, build_ocp
+from massage_opt.ocp.solve import (
+    OCPSolution,
+    check_solution,
+    read_solution,
+    run_solver,
+    set_initial,
+)
+from massage_opt.ocp.solvers import configure_solver
+
+logger = logging.getLogger(__name__)
+
+#: Sphere pairs closer than this on the starting paths [m] get a distance constraint.
+NEAR = 0.15
+#: Fraction of the joint rate limits the pair keeps free [-]: both arms' cycles are
+#: retimed on their own timing, and a cycle planned at 0.999 of the acceleration and jerk
+#: limits for long stretches (the beat's strike) leaves Ruckig no room to catch up a 1e-5
+#: rad lag (it grew to 0.5 rad on the left arm's strike).
+PAIR_RATE_MARGIN = 0.01
+#: Sphere cover slack [m] (:class:`SphereCover`): coarser than the default, 37 spheres an
+#: arm instead of 87, each at most 3 cm wider than the link it covers.
+COVER_SLACK = 0.03
+
+
+@dataclass
+class PairOCP:
+    """Both arms' OCPs in one Opti, with the distance between the arms.
+
+    Attributes:
+        ocps: One :class:`OCP` per arm (sharing ``opti``).
+        opti: The shared CasADi Opti problem.
+        covers: One sphere cover per arm.
+        pairs: Constrained sphere pairs (P, 2): index into the first and second cover.
+        min_distance: Least distance between the arms [m].
+        build_time: Wall-clock time to build both OCPs and the coupling [s].
+    """
+
+    ocps: tuple[OCP, OCP]
+    opti: ca.Opti
+    covers: tuple[SphereCover, SphereCover]
+    pairs: np.ndarray
+    min_distance: float
+    build_time: float
+
+    def knot_distances(self, solutions: tuple[OCPSolution, OCPSolution]) -> np.ndarray:
+        """Least sphere-cover distance between the arms at each knot (N+1,) [m] (over all
+        sphere pairs, constrained or not)."""
+        a, b = self.covers
+        ra, rb = a.radii, b.radii
+        out = []
+        for qa, qb in zip(solutions[0].q, solutions[1].q, strict=True):
+            ca_, cb_ = a.centers(qa), b.centers(qb)
+            d = np.linalg.norm(ca_[:, None, :] - cb_[None, :, :], axis=2)
+            out.append(float(np.min(d - ra[:, None] - rb[None, :])))
+        return np.array(out)
+
+
+@dataclass
+class PairSolution:
+    """A solved pair: each arm's solution and the coupling's diagnostics.
+
+    Attributes:
+        solutions: One :class:`OCPSolution` per arm (checked independently per arm).
+        success: Whether the solver converged.
+        status: Solver return status.
+        iterations: Solver iterations.
+        solve_time: Wall-clock solve time [s].
+        knot_distance: Least sphere-cover distance between the arms over the knots [m].
+    """
+
+    solutions: tuple[OCPSolution, OCPSolution]
+    success: bool
+    status: str
+    iterations: int
+    solve_time: float
+    knot_distance: float
+
+    @property
+    def template_met(self) -> bool:
+        """Whether both arms met their templates (sigma <= 1)."""
+        return self.success and all(s.template_met for s in self.solutions)
+
+
+def _near_pairs(covers: tuple[SphereCover, SphereCover], paths: tuple[np.ndarray, np.ndarray],
+                near: float) -> np.ndarray:  # fmt: skip
+    a, b = covers
+    ra, rb = a.radii, b.radii
+    close = np.zeros((len(ra), len(rb)), dtype=bool)
+    for qa, qb in zip(*paths, strict=True):
+        d = np.linalg.norm(a.centers(qa)[:, None, :] - b.centers(qb)[None, :, :], axis=2)
+        close |= d - ra[:, None] - rb[None, :] < near
+    return np.argwhere(close)
+
+
+def build_pair_ocp(
+    problems: tuple[Any, Any],
+    arms: tuple[tuple[Any, Any, str], tuple[Any, Any, str]],
+    starts: tuple[OCPSolution, OCPSolution],
+    *,
+    knots: int | None = None,
+    min_distance: float = MIN_DISTANCE,
+    near: float = NEAR,
+    **options: Any,
+) -> PairOCP:
+    """Build the two arms' OCPs in one Opti with the distance between them.
+
+    Args:
+        problems: One problem per arm (same technique and period; e.g. the second arm's
+            half a cycle behind: ``timing.phase = 0.5``).
+        arms: ``(robot, scene, name)`` per arm, each scene with its arm's base.
+        starts: A solution per arm to start from (e.g. each arm planned alone); their
+            paths choose the sphere pairs that get a constraint (closer than ``near``).
+        knots: N (default: the first problem's).
+        min_distance: Least distance between the arms [m].
+        near: See ``starts`` [m].
+        options: For :func:`~massage_opt.ocp.build.build_ocp` (``tool_speed``,
+            ``near_distance``, ``solver`` is always IPOPT: fatrop's stage structure
+            does not span two arms).
+
+    Raises:
+        InvalidInput: The problems' periods differ, or a bad ``min_distance``.
+    """
+    if not min_distance >= 0:
+        raise InvalidInput("min_distance", min_distance, ">= 0 m")
+    periods = [p.timing.cycle_period for p in problems]
+    if abs(periods[0] - periods[1]) > 1e-12:
+        raise InvalidInput("problems", periods, "two problems with the same cycle period")
+    t0 = time.perf_counter()
+    opti = ca.Opti()
+    N = int(knots if knots is not None else problems[0].solver.knots)
+    ocps = tuple(
+        build_ocp(problem, robot, scene, knots=N, solver="ipopt", opti=opti,
+                  rate_margin=PAIR_RATE_MARGIN, **options)  # fmt: skip
+        for problem, (robot, scene, _) in zip(problems, arms, strict=True)
+    )
+    covers = tuple(SphereCover(robot, scene.robot_base, name, slack=COVER_SLACK)
+                   for robot, scene, name in arms)  # fmt: skip
+    paths = tuple(_resample(s.q, N + 1) for s in starts)
+    pairs = _near_pairs(covers, paths, near)  # type: ignore[arg-type]
+    if len(pairs):
+        fa, fb = (c.casadi_centers() for c in covers)
+        ra, rb = covers[0].radii[pairs[:, 0]], covers[1].radii[pairs[:, 1]]
+        bound = ca.DM((ra + rb + min_distance) ** 2)
+        for k in range(N):
+            na, nb = ocps[0].n, ocps[1].n
+            ca_ = fa(ocps[0].X[k][:na])[:, pairs[:, 0].tolist()]
+            cb_ = fb(ocps[1].X[k][:nb])[:, pairs[:, 1].tolist()]
+            gap = ca_ - cb_
+            # squared distances: smooth where the distance itself is not (at 0)
+            opti.subject_to(ca.sum1(gap * gap).T >= bound)
+    opti.minimize(ocps[0].cost_expr + ocps[1].cost_expr)
+    configure_solver(ocps[0], "ipopt")
+    ocps[1].solver = ocps[1]._solver_set = "ipopt"
+    out = PairOCP(ocps, opti, covers, pairs, float(min_distance),  # type: ignore[arg-type]
+                  time.perf_counter() - t0)  # fmt: skip
+    logger.info("built the pair OCP: N=%d, %d sphere pairs, %.2f s", N, len(pairs),
+                out.build_time)  # fmt: skip
+    return out
+
+
+def _resample(q: np.ndarray, count: int) -> np.ndarray:
+    if len(q) == count:
+        return q
+    s_old, s_new = np.linspace(0.0, 1.0, len(q)), np.linspace(0.0, 1.0, count)
+    return np.stack([np.interp(s_new, s_old, q[:, j]) for j in range(q.shape[1])], axis=1)
+
+
+def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
+                   check: bool = True) -> PairSolution:  # fmt: skip
+    """Solve ``pair`` from ``starts`` (one solution per arm) and check each arm's solution
+    independently (:func:`~massage_opt.ocp.solve.check_solution`)."""
+    for ocp, start in zip(pair.ocps, starts, strict=True):
+        set_initial(ocp, start)
+    values, stats, solve_time = run_solver(pair.opti, "ipopt")
+    sols = tuple(read_solution(ocp, values, stats, solve_time) for ocp in pair.ocps)
+    if check:
+        for ocp, sol in zip(pair.ocps, sols, strict=True):
+            check_solution(ocp, sol)
+    out = PairSolution(
+        sols,  # type: ignore[arg-type]
+        bool(stats.get("success", False)),
+        str(stats.get("return_status", "unknown")),
+        int(stats.get("iter_count", -1)),
+        solve_time,
+        float(np.min(pair.knot_distances(sols))),  # type: ignore[arg-type]
+    )
+    logger.info("pair OCP: %s in %d it, %.2f s, least knot distance %.3f m", out.status,
+                out.iterations, solve_time, out.knot_distance)  # fmt: skip
+    return out
+
+
+__all__ = ["NEAR", "PairOCP", "PairSolution", "build_pair_ocp", "solve_pair_ocp"]

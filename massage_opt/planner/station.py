@@ -1,0 +1,184 @@
+"""Plan a technique on a station of one or two arms.
+
+* An alternating technique (the beat, :attr:`Technique.alternate`) on two arms: each arm
+  gets its own problem (:func:`arm_problems`: the target on its side, the lateral motion
+  mirrored, half the combined rate, the second arm half a cycle behind); each is planned
+  alone first (:func:`~massage_opt.planner.plan.plan`, with its feasibility search), then
+  both together in one OCP with the distance between the arms
+  (:mod:`massage_opt.ocp.pair`), started from the two single plans.
+* Any other technique, or one arm: the arm that works the problem's target plans it; the
+  other holds its parked pose (:attr:`StationPlan.parked`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from massage_opt.errors import SolverFailure
+from massage_opt.model.collision import MIN_DISTANCE
+from massage_opt.model.station import Arm, Station
+from massage_opt.ocp.pair import PairSolution, build_pair_ocp, solve_pair_ocp
+from massage_opt.planner.plan import Plan, plan, plan_from_solution, resolve_problem
+from massage_opt.problem import Problem
+from massage_opt.techniques import get_technique
+from massage_opt.units import SERVO_PERIOD
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class StationPlan:
+    """A technique planned on a station.
+
+    Attributes:
+        plans: Arm name -> its plan, for the arms that work (both for an alternating beat).
+        parked: Arm name -> joint positions [rad] it holds, for the idle arms.
+        alternate: Whether the working arms take turns (then ``rate`` is the combined one).
+        rate: Strikes (or cycles) per second of the whole station [Hz]: the per-arm
+            frequency times the number of alternating arms.
+        pair: The two-arm OCP's solution (None with one working arm).
+        min_distance: Least distance the arms are planned to keep [m].
+        total_time: Wall-clock planning time [s].
+    """
+
+    plans: dict[str, Plan]
+    parked: dict[str, np.ndarray]
+    alternate: bool
+    rate: float
+    pair: PairSolution | None = None
+    min_distance: float = MIN_DISTANCE
+    total_time: float = 0.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def arm_problems(problem: Problem, station: Station) -> dict[str, Problem]:
+    """Each working arm's own problem.
+
+    One working arm (the one that works ``problem.target``'s side; the first arm on a
+    single-arm station): the problem as it is, its target and lateral motion taken to the
+    arm's side. Two arms and an alternating technique: each arm at ``1 / n`` of the
+    problem's rate (the problem's rate is the combined one), arm i ``i / n`` of a cycle
+    behind, on the problem's ``bilateral`` pair of points.
+    """
+    technique = get_technique(problem.technique)
+    if station.n_arms > 1 and technique.alternate:
+        n = station.n_arms
+        timing = problem.timing
+        period = timing.period * n if timing.period > 0 else 0.0
+        pair = dataclasses.replace(problem, target=problem.bilateral or problem.target)
+        return {
+            arm.name: _on_arm(pair, arm, dataclasses.replace(
+                timing, frequency=timing.frequency / n, period=period, phase=i / n))
+            for i, arm in enumerate(station.arms)
+        }  # fmt: skip
+    arm = working_arm(problem, station)
+    return {arm.name: _on_arm(problem, arm, problem.timing)}
+
+
+def working_arm(problem: Problem, station: Station) -> Arm:
+    """The arm that works ``problem.target`` (its side), the first arm if there is one."""
+    if station.n_arms == 1:
+        return station.arms[0]
+    for arm in station.arms:
+        if arm.target(problem.target) == problem.target:
+            return arm
+    return station.arms[0]
+
+
+def _on_arm(problem: Problem, arm: Arm, timing: Any) -> Problem:
+    motion = dataclasses.replace(problem.motion, rotation=problem.motion.rotation * arm.mirror)
+    return dataclasses.replace(problem, target=arm.target(problem.target), motion=motion,
+                               timing=timing)  # fmt: skip
+
+
+def plan_station(
+    technique_or_problem: Any,
+    station: Station,
+    *,
+    min_distance: float = MIN_DISTANCE,
+    **options: Any,
+) -> StationPlan:
+    """Plan a technique on ``station``.
+
+    Args:
+        technique_or_problem: A technique name, a problem file or a :class:`Problem`.
+        station: From :func:`massage_opt.model.station.load_station`.
+        min_distance: Least distance between the arms [m] (the pair OCP's constraint).
+        options: For :func:`~massage_opt.planner.plan.plan` (``knots``, ``solver``,
+            ``accept_nearest``, ``tool_speed``, ``near_distance``, ``warm_start``).
+
+    Raises:
+        InfeasibleTechnique: An arm cannot make its share (with the achievable values).
+        SolverFailure: The two-arm OCP did not converge from the single plans.
+    """
+    t0 = time.perf_counter()
+    problem = resolve_problem(technique_or_problem)
+    problems = arm_problems(problem, station)
+    arms = {name: station.arm(name) for name in problems}
+    plans = {name: plan(p, arms[name].robot, arms[name].scene, **options)
+             for name, p in problems.items()}  # fmt: skip
+    parked = {a.name: a.home.copy() for a in station.arms if a.name not in plans}
+    alternate = len(plans) > 1
+    pair = None
+    if alternate:
+        plans, pair = _plan_pair(problems, plans, arms, min_distance, options)
+    first = next(iter(plans.values()))
+    rate = first.frequency * (len(plans) if alternate else 1)
+    out = StationPlan(plans, parked, alternate, rate, pair, float(min_distance),
+                      time.perf_counter() - t0)  # fmt: skip
+    logger.info("planned %s on %d arm(s): %.3f Hz at the station in %.1f s", problem.technique,
+                len(plans), rate, out.total_time)  # fmt: skip
+    return out
+
+
+def _plan_pair(
+    problems: dict[str, Problem],
+    plans: dict[str, Plan],
+    arms: dict[str, Arm],
+    min_distance: float,
+    options: dict[str, Any],
+) -> tuple[dict[str, Plan], PairSolution]:
+    # both arms at the slower one's period (an arm that accepted the nearest motion may be
+    # slower than the other), on whole servo periods so that the cycles retime exactly
+    period = max(p.period for p in plans.values())
+    period = float(np.ceil(period / SERVO_PERIOD - 1e-9) * SERVO_PERIOD)
+    for name, p in list(plans.items()):
+        if abs(p.period - period) > 1e-9:
+            timing = dataclasses.replace(problems[name].timing, period=period)
+            amplitude = dataclasses.replace(problems[name].motion, amplitude=p.amplitude)
+            problems[name] = dataclasses.replace(problems[name], timing=timing, motion=amplitude)
+            arm = arms[name]
+            plans[name] = plan(problems[name], arm.robot, arm.scene,
+                               **{**options, "warm_start": p.solution})  # fmt: skip
+    a, b = tuple(plans)
+    speed = {k: options[k] for k in ("tool_speed", "near_distance") if k in options}
+    names = (a, b)
+    starts = (plans[a].solution, plans[b].solution)
+    pair = build_pair_ocp(
+        (problems[a], problems[b]),
+        ((arms[a].robot, arms[a].scene, a), (arms[b].robot, arms[b].scene, b)),
+        starts, knots=plans[a].info.knots, min_distance=min_distance, **speed,
+    )  # fmt: skip
+    for ocp, start in zip(pair.ocps, starts, strict=True):
+        ocp.set_template(start.period, start.amplitude)
+        ocp.hold_template(start.template_met)
+    solved = solve_pair_ocp(pair, starts)
+    if not solved.template_met:
+        raise SolverFailure("ipopt", solved.status, "the two-arm OCP did not converge from the "
+                            "single-arm plans; lower min_distance or move the bases apart")
+    out = {}
+    for n, ocp, sol in zip(names, pair.ocps, solved.solutions, strict=True):
+        meta = {**plans[n].meta, "pair": {"knot_distance": solved.knot_distance,
+                                          "sphere_pairs": int(len(pair.pairs))}}  # fmt: skip
+        out[n] = plan_from_solution(ocp, sol, plans[n].info, meta,
+                                    plans[n].total_time + pair.build_time + solved.solve_time)
+    return out, solved
+
+
+__all__ = ["StationPlan", "arm_problems", "plan_station", "working_arm"]
