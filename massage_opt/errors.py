@@ -279,7 +279,7 @@ class CollisionError(SafetyViolation, ValueError):
         pair: The two geometries, e.g. ``("left/Link_5", "right/fist")``.
         distance: Their distance [m] (negative: penetration depth).
         minimum: The least allowed distance [m].
-        where: Optional location (time or sample), e.g. ``"t=0.344 s"``.
+        where: Optional location (time or sample), e.g. ``"at t=0.344 s"``.
     """
 
     def __init__(self, pair: tuple[str, str], distance: float, minimum: float,
@@ -288,11 +288,13 @@ class CollisionError(SafetyViolation, ValueError):
         self.distance = float(distance)
         self.minimum = float(minimum)
         self.where = where
-        at = f" at {where}" if where else ""
+        at = f" {where}" if where else ""
+        gap = (f"are {100 * self.distance:.1f} cm apart" if self.distance >= 0
+               else f"overlap by {-100 * self.distance:.1f} cm")  # fmt: skip
         super().__init__(
-            f"{self.pair[0]} and {self.pair[1]} are {100 * self.distance:.1f} cm apart{at}, "
-            f"less than the minimum {100 * self.minimum:.1f} cm; move the arms' bases apart, "
-            "plan the arms with the distance constraints, or lower min_distance"
+            f"{self.pair[0]} and {self.pair[1]} {gap}{at}, less than the minimum "
+            f"{100 * self.minimum:.1f} cm; move the arms' bases apart, plan the arms with the "
+            "distance constraints, or lower min_distance"
         )
 
 

@@ -11,7 +11,8 @@ import pytest
 
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
-from massage_opt.pipeline import Prepared, prepare
+from massage_opt.model.station import load_station
+from massage_opt.pipeline import Prepared, prepare, prepare_station, run_station
 from massage_opt.planner import Plan
 from massage_opt.problem import load_problem
 
@@ -65,3 +66,23 @@ def prepared(robot, scene) -> Mapping[str, Prepared]:
 def plans(prepared) -> Mapping[str, Plan]:
     """Technique -> its plan (the one in ``prepared``)."""
     return {name: prepared[name].plan for name in ("press", "push", "vibrate")}
+
+
+@pytest.fixture(scope="session")
+def station(robot, scene):
+    """The dual-arm station (two Zu7 arms either side of the table)."""
+    return load_station(2, robot=robot, scene=scene)
+
+
+@pytest.fixture(scope="session")
+def station_beat(station):
+    """The two-arm beat at the expert's combined 2.79 Hz (each arm half of it), planned at
+    :data:`KNOTS` and prepared with a few cycles."""
+    problem = load_problem("beat").with_solver(knots=KNOTS)
+    return prepare_station(problem, station, min_time=4.0, min_cycles=3)
+
+
+@pytest.fixture(scope="session")
+def station_beat_run(station_beat):
+    """The two-arm beat simulated under the watchdog."""
+    return run_station(station_beat, watchdog=True)

@@ -1,7 +1,9 @@
-"""``massage-opt reproduce [--out DIR] [--quick]``: the paper's experiment end to end.
+"""``massage-opt reproduce [--out DIR] [--quick] [--arms 1|2]``: the paper's experiment end
+to end.
 
 problems -> plan -> retime -> simulate (PyBullet, adaptive admittance) -> compare, for beat,
-press, push and vibrate; prints the Table II analog (expert | paper robot | ours) with
+press, push and vibrate (the beat on the paper's two arms, fists alternating, unless
+``--arms 1``); prints the Table II analog (expert | paper robot | ours) with
 pass/fail and the safety events (the runs are under the safety watchdog unless
 ``--no-watchdog``) and writes the figures, run logs and ``report.json`` to DIR. Exit code 1
 if a safety event happened."""
@@ -14,7 +16,13 @@ import time
 
 from massage_opt._io import check_output
 from massage_opt.cli import add_command
-from massage_opt.reproduce import DEFAULT_OUT, TECHNIQUES, reproduce, safety_summary
+from massage_opt.reproduce import (
+    DEFAULT_OUT,
+    TECHNIQUES,
+    reproduce,
+    safety_summary,
+    station_text,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,6 +34,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--technique", action="append", choices=TECHNIQUES,
         help="run only this technique (repeatable; default all four)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--arms", type=int, choices=(1, 2), default=2,
+        help="arms of the beat: 2 (default) the paper's two fists striking alternately, "
+        "1 one arm (the other techniques use one arm either way)",
     )  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument(
@@ -49,9 +62,12 @@ def run(args: argparse.Namespace) -> int:
         progress=progress,
         plots=not args.no_plots,
         watchdog=not args.no_watchdog,
+        arms=args.arms,
     )
     print(result.evaluation.table())
     print(safety_summary(result.safety_events, result.watchdog))
+    for name, summary in result.stations.items():
+        print(station_text(name, summary))
     rtf = {n: r.meta["real_time_factor"] for n, r in result.logs.items()}
     print(
         "real-time factor (simulated s per wall s): "

@@ -302,8 +302,10 @@ class MassageController:
             vibration = self.protective_stop() or vibration
         if self.stop is not None:
             q_next = np.asarray(self.stop.step(), dtype=float)
-            if self.watchdog is not None:
-                # a tripped watchdog still screens the stop's commands for NaN
+            if self.watchdog is not None and self.watchdog.tripped:
+                # a tripped watchdog still screens the stop's commands for NaN (a stop
+                # another arm asked for leaves this arm's watchdog to its sensor: the
+                # stop's own commands are held below if they are not finite)
                 self._screen(SafetyInput(t, 0.0, None, q_next, self._q_prev, desired_force=0.0),
                              events)  # fmt: skip
             if not np.all(np.isfinite(q_next)):

@@ -109,7 +109,7 @@ class DistanceCheck:
         """Raise :class:`CollisionError` for the closest kind if it is below ``minimum``."""
         if not self.ok:
             d, t, pair = min(self.worst.values(), key=lambda w: w[0])
-            raise CollisionError(pair, d, self.minimum, where=f"t={t:.3f} s")
+            raise CollisionError(pair, d, self.minimum, where=f"at t={t:.3f} s")
 
     def as_dict(self) -> dict:
         """JSON-able summary: per kind its least distance [m], time [s] and pair (None for a

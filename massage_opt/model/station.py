@@ -30,8 +30,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from massage_opt.errors import InvalidInput, UnknownName
+from massage_opt.errors import CollisionError, InvalidInput, UnknownName
 from massage_opt.model.body import TABLE_HEIGHT, Scene, default_scene
+from massage_opt.model.collision import MIN_DISTANCE, StationGeometry
 from massage_opt.model.kinematics import solve_ik
 from massage_opt.model.robot import HOME_PALM_ROTATION, Robot, load_robot
 
@@ -144,9 +145,16 @@ LAYOUTS = {1: "single", 2: "dual"}
 
 
 def load_station(
-    arms: int = 2, *, robot: Robot | None = None, scene: Scene | None = None, **limits: Any
+    arms: int = 2,
+    *,
+    robot: Robot | None = None,
+    scene: Scene | None = None,
+    bases: dict[str, pin.SE3] | None = None,
+    min_distance: float = MIN_DISTANCE,
+    **limits: Any,
 ) -> Station:
-    """A station of ``arms`` Zu7 arms (1: the single-arm layout, 2: the dual layout).
+    """A station of ``arms`` Zu7 arms (1: the single-arm layout, 2: the dual layout),
+    checked at rest: :func:`check_station`.
 
     Args:
         arms: 1 or 2.
@@ -154,25 +162,55 @@ def load_station(
             arms are identical, only their bases differ.
         scene: The patient scene (default :func:`default_scene`); its ``robot_base`` is the
             single arm's, each arm of the dual layout gets a copy with its own.
+        bases: World poses of the dual layout's ``"left"`` / ``"right"`` bases instead of
+            the default ones (another cell).
+        min_distance: Least distance [m] the arms at rest must keep from each other, the
+            table and the body.
         limits: ``velocity``, ``acceleration``, ``jerk`` for :func:`load_robot`.
 
     Raises:
-        InvalidInput: ``arms`` is not 1 or 2.
+        InvalidInput: ``arms`` is not 1 or 2, or ``bases`` names an unknown arm.
+        CollisionError: The arms at rest come closer than ``min_distance`` (to each
+            other, the table or the body), naming the pair and the distance.
     """
     if isinstance(arms, bool) or arms not in LAYOUTS:
         raise InvalidInput("arms", arms, "1 (single-arm layout) or 2 (dual-arm layout)")
     robot = load_robot(**limits) if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
     if arms == 1:
-        return Station((Arm("left", robot, scene, -1, robot.q_home.copy(), reach=-1),),
-                       LAYOUTS[1])  # fmt: skip
+        station = Station((Arm("left", robot, scene, -1, robot.q_home.copy(), reach=-1),),
+                          LAYOUTS[1])  # fmt: skip
+        check_station(station, min_distance)
+        return station
+    layout = _dual_bases()
+    for name, base in (bases or {}).items():
+        if name not in layout or not isinstance(base, pin.SE3):
+            raise InvalidInput(f"bases[{name!r}]", base, "a pinocchio.SE3 for 'left' or 'right'")
+        layout[name] = (layout[name][0], base)
     home = solve_ik(robot, pin.SE3(HOME_PALM_ROTATION, _DUAL_HOME), "palm", q0=robot.q_home,
                     restarts=0, position_tolerance=1e-10, rotation_tolerance=1e-10).q  # fmt: skip
     out = tuple(
         Arm(name, robot, dataclasses.replace(scene, robot_base=base), side, home.copy())
-        for name, (side, base) in _dual_bases().items()
+        for name, (side, base) in layout.items()
     )
-    return Station(out, LAYOUTS[2])
+    station = Station(out, LAYOUTS[2])
+    check_station(station, min_distance)
+    return station
 
 
-__all__ = ["LAYOUTS", "LEFT", "Arm", "Station", "load_station"]
+def check_station(station: Station, min_distance: float = MIN_DISTANCE) -> None:
+    """Check the arms at rest (each at its ``home``) against each other, the table and the
+    body (:class:`~massage_opt.model.collision.StationGeometry`).
+
+    Raises:
+        CollisionError: Two geometries closer than ``min_distance`` [m]: the pair and the
+            distance, e.g. ``left/Link_5 and right/fist are 1.2 cm apart``.
+    """
+    geometry = StationGeometry([(a.name, a.robot, a.base) for a in station.arms], station.scene)
+    rest = geometry.distances([a.home for a in station.arms])
+    for kind in ("arm_arm", "arm_table", "arm_body"):
+        if getattr(rest, kind) < min_distance:
+            raise CollisionError(rest.pairs[kind], getattr(rest, kind), min_distance, "at rest")
+
+
+__all__ = ["LAYOUTS", "LEFT", "Arm", "Station", "check_station", "load_station"]

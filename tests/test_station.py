@@ -1,0 +1,173 @@
+"""The dual-arm station: layout and reach, the per-arm problems, the two-arm beat's plan
+(distances at every sample, checked independently of the OCP), its sessions on one clock,
+and its simulation (the plate's combined rate, each hand's own)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from massage_opt.analysis.evaluate import hands_summary, window_mask
+from massage_opt.analysis.features import features
+from massage_opt.errors import CollisionError, InvalidInput, UnknownName
+from massage_opt.model.collision import StationGeometry
+from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
+from massage_opt.model.station import load_station
+from massage_opt.pipeline import run_station
+from massage_opt.planner.station import arm_problems
+from massage_opt.problem import load_problem
+from massage_opt.sim.faults import StiffnessStep
+
+
+def test_single_layout_is_todays_arm(robot, scene):
+    one = load_station(1, robot=robot, scene=scene)
+    (arm,) = one.arms
+    assert arm.base.isApprox(scene.robot_base)
+    np.testing.assert_array_equal(arm.home, robot.q_home)
+    assert arm.target("shenshu") == "shenshu"  # it reaches across to the right side
+
+
+def test_dual_layout_reaches_every_own_side_target_with_margin(station):
+    """Each arm, every target on its side, every tool along the inward normal: at rest,
+    indented 20 mm and lifted 18 cm, >= 0.3 rad inside the joint limits, away from
+    singularities (the scan that chose the single arm's base, per arm)."""
+    for arm in station:
+        base_inv, lim = arm.base.inverse(), arm.robot.limits
+        own = [t for t in arm.scene.targets.values() if arm.target(t.name) == t.name]
+        assert len(own) == 7
+        for t in own:
+            z = -t.normal
+            for frame in ("palm", "fist", "vibration_head"):
+                for offset in (0.0, -0.02, 0.18):
+                    p = t.position + np.array([0.0, 0.0, offset])
+                    best = max(_reach(arm, base_inv * pin.SE3(R, p), frame, lim)
+                               for R in _tool_rotations(z, arm.side))  # fmt: skip
+                    assert best[0] > 0.3, (arm.name, t.name, frame, offset, best)
+                    assert best[1] > 0.05, (arm.name, t.name, frame, offset, best)
+
+
+def _tool_rotations(z: np.ndarray, side: int) -> list[np.ndarray]:
+    """The tool along ``z`` with its x axis across the body, either way (the hand's turn
+    about its axis is free: the beat's OCP leaves it so)."""
+    out = []
+    for sign in (1.0, -1.0):
+        x = np.array([0.0, -sign * side, 0.0])
+        x = x - z * (z @ x)
+        x /= np.linalg.norm(x)
+        out.append(np.column_stack([x, np.cross(z, x), z]))
+    return out
+
+
+def _reach(arm, target: pin.SE3, frame: str, lim) -> tuple[float, float]:
+    """(joint margin [rad], smallest singular value of the tool Jacobian) of an IK."""
+    res = solve_ik(arm.robot, target, frame, restarts=4)
+    margin = min(np.min(res.q - lim.lower), np.min(lim.upper - res.q))
+    sv = np.linalg.svd(frame_jacobian(arm.robot, res.q, frame), compute_uv=False)
+    return float(margin), float(sv.min())
+
+
+def test_bad_station_requests_are_rejected(robot, scene, station):
+    with pytest.raises(InvalidInput, match="arms"):
+        load_station(3, robot=robot, scene=scene)
+    with pytest.raises(UnknownName, match="left, right"):
+        station.arm("middle")
+    with pytest.raises(InvalidInput, match="bases"):
+        load_station(2, robot=robot, scene=scene, bases={"middle": pin.SE3.Identity()})
+
+
+def test_a_station_whose_arms_collide_is_rejected_naming_the_pair(robot, scene):
+    # the right arm's base moved to the left side, 25 cm from the left one
+    near = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, -math.pi / 2), np.array([0.38, -0.30, 1.05]))
+    with pytest.raises(CollisionError) as info:
+        load_station(2, robot=robot, scene=scene, bases={"right": near})
+    err = info.value
+    assert err.pair[0].startswith("left/") and err.pair[1].startswith("right/")
+    assert err.distance < err.minimum == pytest.approx(0.03)
+    assert "at rest" in str(err) and err.pair[0] in str(err)
+
+
+def test_arm_problems_share_the_rate_half_a_cycle_apart(station):
+    beat = load_problem("beat")
+    mine = arm_problems(beat, station)
+    assert set(mine) == {"left", "right"}
+    left, right = mine["left"], mine["right"]
+    for p in (left, right):
+        assert p.timing.frequency == pytest.approx(beat.timing.frequency / 2)
+    assert (left.timing.phase, right.timing.phase) == (0.0, 0.5)
+    assert (left.target, right.target) == ("zhishi_left", "zhishi")
+    # each hand tilts away from the other
+    assert left.motion.rotation == -right.motion.rotation == beat.motion.rotation
+    press = arm_problems(load_problem("press"), station)
+    assert list(press) == ["right"] and press["right"].target == "shenshu"
+
+
+def test_two_arm_beat_plan_keeps_its_distances_at_every_sample(station, station_beat):
+    """The sessions checked again, independently of the OCP and of prepare_station's own
+    check, with a fresh geometry: every 8 ms sample keeps 3 cm between the arms, and from
+    the table and the body."""
+    sessions = station_beat.sessions
+    lengths = {s.n_samples for s in sessions.values()}
+    assert len(lengths) == 1
+    geometry = StationGeometry([(a.name, a.robot, a.base) for a in station], station.scene)
+    check = geometry.check([sessions[a.name].q for a in station], minimum=0.03)
+    assert check.ok, check.as_dict()
+    for kind in ("arm_arm", "arm_table", "arm_body"):
+        assert np.all(getattr(check, kind) >= 0.03), kind
+    assert station_beat.plan.pair is not None and station_beat.plan.pair.template_met
+    for p in station_beat.plan.plans.values():
+        assert p.max_violation < 1e-6
+        assert p.amplitude == pytest.approx(0.165)
+    assert station_beat.rate == pytest.approx(2.79, rel=0.01)
+
+
+def test_two_arm_beat_sessions_alternate_on_one_clock(station, station_beat):
+    """While one fist is at the bottom of its strike the other is near the top: the tool
+    heights of the two arms, over the technique, are half a cycle apart."""
+    heights = {}
+    for arm in station:
+        s = station_beat.sessions[arm.name]
+        z = np.array([(arm.base * frame_pose(arm.robot, q, "fist")).translation[2]
+                      for q in s.q])  # fmt: skip
+        heights[arm.name] = z
+    phases = [station_beat.sessions[a.name].phase for a in station]
+    both = (phases[0] == "technique") & (phases[1] == "technique")
+    left, right = heights["left"][both], heights["right"][both]
+    lo, hi = np.argmin(left), np.argmax(left)
+    assert right[lo] > right.min() + 0.12  # the right fist is up while the left strikes
+    assert right[hi] < right.min() + 0.05  # and down while the left is up
+    assert np.corrcoef(left, right)[0, 1] < -0.8
+
+
+def test_two_arm_beat_runs_with_the_combined_rate_at_the_plate(station_beat_run, station_beat):
+    run = station_beat_run
+    assert set(run.logs) == {"left", "right"} and run.idle == ()
+    combined = run.combined
+    mask, window = window_mask(combined, "beat")
+    assert window == "technique" and mask.sum() > 200
+    plate = features(combined.plate_force[mask], combined.rate)
+    per_arm = station_beat.plan.plans["left"].frequency
+    assert plate.frequency == pytest.approx(2 * per_arm, rel=0.03)
+    hands = hands_summary(run.logs, combined, "beat")
+    for name, hand in hands.items():
+        assert hand.rate == pytest.approx(per_arm, rel=0.03), name
+        assert 0.05 < hand.contact_fraction < 0.6, name
+        assert 30.0 < hand.peak < 180.0, name  # strikes, under the lumbar limit
+    # the plate reads both hands: its largest value is each hand's strike, not their sum
+    assert np.max(combined.plate_force) < 1.3 * max(h.peak for h in hands.values())
+    assert combined.meta["safety_events"] == 0
+
+
+def test_one_arms_stop_stops_both(station, station_beat):
+    """A stiffness step trips the left arm's watchdog (or the pair's total): both arms end
+    in their protective stop."""
+    left = station_beat.sessions["left"]
+    start = float(left.t[left.phase == "technique"][0])
+    run = run_station(station_beat, watchdog=True, duration=start + 2.0,
+                      faults=[StiffnessStep(at=start + 0.5, factor=8.0)])  # fmt: skip
+    for name, log in run.logs.items():
+        assert "protective_stop" in set(log.phase.tolist()), name
+    events = [e for lg in run.logs.values() for e in lg.events if e.get("kind") == "safety"]
+    assert events
