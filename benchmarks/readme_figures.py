@@ -170,6 +170,8 @@ def render_figures(report: Mapping[str, Any]) -> str:
             f"{_n(err['rms_settled'])} / {_n(err['max_settled'])} |"
         )
     lines.append("")
+    for name, station in sorted(report.get("stations", {}).items()):
+        lines += [*_para(_station_note(name, station, techs[name])), ""]
     if report.get("watchdog", True):
         counts = ", ".join(
             f"{n} {len(techs[n]['safety_events'])}"
@@ -184,6 +186,29 @@ def render_figures(report: Mapping[str, Any]) -> str:
     else:
         lines.append("Safety watchdog: off (`--no-watchdog`): no safety check was made.")
     return "\n".join(lines)
+
+
+def _station_note(name: str, station: Mapping[str, Any], tech: Mapping[str, Any]) -> str:
+    """The two-arm run of a technique: rates, contact, least distances."""
+    per_arm = sorted(set(round(f, 6) for f in station["per_arm_frequency"].values()))
+    plate = tech.get("features", {}).get("plate", {}).get("frequency", math.nan)
+    hands = "; ".join(
+        f"{arm} {h['rate']:.3f} Hz, in contact {100 * h['contact_fraction']:.0f} %"
+        for arm, h in station["hands"].items()
+    )
+    kinds = {"arm_arm": "arm-arm", "arm_table": "arm-table", "arm_body": "arm-body"}
+    dist = ", ".join(
+        f"{label} {100 * station['distances'][k]['distance']:.1f} cm"
+        for k, label in kinds.items() if station["distances"].get(k)
+    )  # fmt: skip
+    return (
+        f"The {name} runs on two arms ({station['layout']} layout), each at "
+        f"{' / '.join(f'{f:.3f}' for f in per_arm)} Hz, half a cycle apart: "
+        f"{station['planned_rate']:.3f} Hz planned at the station, {plate:.3f} Hz measured at "
+        f"the plate; each hand ({station['hands'][next(iter(station['hands']))]['window']} "
+        f"window): {hands}. Least distances over the session, every 8 ms sample (minimum "
+        f"{100 * station['min_distance']:.0f} cm): {dist}."
+    )
 
 
 def render_timing(report: Mapping[str, Any]) -> str:

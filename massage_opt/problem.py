@@ -27,6 +27,8 @@ else:  # pragma: no cover
 PROBLEMS_DIR = Path(__file__).parent / "problems"
 SOLVERS = ("fatrop", "ipopt")
 TOOL_FRAMES = ("fist", "palm", "thumb", "vibration_head")
+#: How a station of two arms works a technique (:attr:`Problem.hands`).
+HANDS = ("alternate", "one", "together")
 
 
 @dataclass(frozen=True)
@@ -162,6 +164,10 @@ class Problem:
             apart than the single arm (its hands pass each other mid-stroke).
         timing, motion, force, constraints, solver, weights: see their classes.
         accept_nearest: Plan the nearest feasible motion when the request is infeasible.
+        hands: On a station of two arms: ``"alternate"`` (both, half a cycle apart, the
+            rate combined: the beat), ``"together"`` (both in step on the ``bilateral``
+            pair: a bilateral press), ``"one"`` (the arm on the target's side; the other
+            parks); empty: the technique's own (:attr:`Technique.alternate`).
         description: Free text.
         source: File it was read from ("" if built in code).
     """
@@ -179,6 +185,7 @@ class Problem:
     region: str = ""
     bilateral: str = ""
     accept_nearest: bool = False
+    hands: str = ""
     description: str = ""
     source: str = ""
 
@@ -200,6 +207,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "technique": (str, None, None, TECHNIQUES),
         "description": (str, None, None, None),
         "accept_nearest": (bool, None, None, None),
+        "hands": (str, None, None, HANDS),
     },
     "tool": {"frame": (str, None, None, TOOL_FRAMES)},
     "target": {"name": (str, None, None, None), "region": (str, None, None, None),
@@ -244,7 +252,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
 }
 _REQUIRED = {"": ("technique",), "tool": ("frame",), "target": ("name",),
              "timing": ("frequency",), "force": ("peak", "mean")}  # fmt: skip
-_TOP_KEYS = ("name", "technique", "description", "accept_nearest")
+_TOP_KEYS = ("name", "technique", "description", "accept_nearest", "hands")
 
 
 def _allowed(kind: type, lo: Any, hi: Any, choices: Any) -> str:
@@ -315,6 +323,7 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
         solver=Solver(**clean["solver"]),
         weights=Weights(**clean["weights"]),
         accept_nearest=top.get("accept_nearest", False),
+        hands=top.get("hands", ""),
         description=top.get("description", ""),
         source=str(path),
     )
@@ -383,6 +392,7 @@ def load_problem(name_or_path: str | os.PathLike[str]) -> Problem:
 
 __all__ = [
     "PROBLEMS_DIR",
+    "HANDS",
     "SOLVERS",
     "TECHNIQUES",
     "TOOL_FRAMES",

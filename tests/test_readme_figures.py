@@ -75,6 +75,23 @@ def _report():
             "push": plan,
             "vibrate": plan,
         },
+        "stations": {
+            "beat": {
+                "layout": "dual",
+                "planned_rate": 2.7778,
+                "per_arm_frequency": {"left": 1.3889, "right": 1.3889},
+                "hands": {
+                    h: {"rate": 1.389, "contact_fraction": 0.21, "peak": 76.0,
+                        "window": "technique"}
+                    for h in ("left", "right")
+                },
+                "min_distance": 0.03,
+                "distances": {
+                    "arm_arm": {"distance": 0.0412}, "arm_table": {"distance": 0.149},
+                    "arm_body": {"distance": 0.0898},
+                },
+            }
+        },
         "wall_time": 123.4,
         "provenance": {
             "version": "0.1.0",
@@ -114,6 +131,9 @@ def test_render_quotes_the_report(figures):
     assert "beat is planned at 1.5 Hz instead of the requested 2.79 Hz" in flat
     assert "at the requested 16.5 cm stroke" in flat
     assert "Safety events under the watchdog (ISO/TS 15066 limits): 0." in flat
+    assert "The beat runs on two arms (dual layout), each at 1.389 Hz" in flat
+    assert "2.778 Hz planned at the station" in flat
+    assert "left 1.389 Hz, in contact 21 %" in flat and "arm-arm 4.1 cm" in flat
     # the machine-dependent figures are only in the unchecked block, labelled
     assert "123" not in text and "2.5" not in text
     timing = " ".join(blocks["reproduce-timing"].split())

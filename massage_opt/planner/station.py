@@ -6,6 +6,8 @@
   alone first (:func:`~massage_opt.planner.plan.plan`, with its feasibility search), then
   both together in one OCP with the distance between the arms
   (:mod:`massage_opt.ocp.pair`), started from the two single plans.
+* Both arms in step (``hands = "together"`` in the problem: a bilateral press on the two
+  ``bilateral`` points): the same, at the problem's rate, in phase.
 * Any other technique, or one arm: the arm that works the problem's target plans it; the
   other holds its parked pose (:attr:`StationPlan.parked`).
 """
@@ -66,12 +68,14 @@ def arm_problems(problem: Problem, station: Station) -> dict[str, Problem]:
     problem's rate (the problem's rate is the combined one), arm i ``i / n`` of a cycle
     behind, on the problem's ``bilateral`` pair of points.
     """
-    technique = get_technique(problem.technique)
-    if station.n_arms > 1 and technique.alternate:
+    mode = hands(problem, station)
+    if mode != "one":
         n = station.n_arms
         timing = problem.timing
-        period = timing.period * n if timing.period > 0 else 0.0
         pair = dataclasses.replace(problem, target=problem.bilateral or problem.target)
+        if mode == "together":
+            return {arm.name: _on_arm(pair, arm, timing) for arm in station.arms}
+        period = timing.period * n if timing.period > 0 else 0.0
         return {
             arm.name: _on_arm(pair, arm, dataclasses.replace(
                 timing, frequency=timing.frequency / n, period=period, phase=i / n))
@@ -79,6 +83,16 @@ def arm_problems(problem: Problem, station: Station) -> dict[str, Problem]:
         }  # fmt: skip
     arm = working_arm(problem, station)
     return {arm.name: _on_arm(problem, arm, problem.timing)}
+
+
+def hands(problem: Problem, station: Station) -> str:
+    """How ``station`` works ``problem``: ``"one"``, ``"alternate"`` or ``"together"``
+    (:attr:`Problem.hands`, else the technique's own; always ``"one"`` with one arm)."""
+    if station.n_arms == 1:
+        return "one"
+    if problem.hands:
+        return problem.hands
+    return "alternate" if get_technique(problem.technique).alternate else "one"
 
 
 def working_arm(problem: Problem, station: Station) -> Arm:
@@ -124,9 +138,9 @@ def plan_station(
     plans = {name: plan(p, arms[name].robot, arms[name].scene, **options)
              for name, p in problems.items()}  # fmt: skip
     parked = {a.name: a.home.copy() for a in station.arms if a.name not in plans}
-    alternate = len(plans) > 1
+    alternate = hands(problem, station) == "alternate"
     pair = None
-    if alternate:
+    if len(plans) > 1:
         plans, pair = _plan_pair(problems, plans, arms, min_distance, options)
     first = next(iter(plans.values()))
     rate = first.frequency * (len(plans) if alternate else 1)
@@ -181,4 +195,4 @@ def _plan_pair(
     return out, solved
 
 
-__all__ = ["StationPlan", "arm_problems", "plan_station", "working_arm"]
+__all__ = ["StationPlan", "arm_problems", "hands", "plan_station", "working_arm"]

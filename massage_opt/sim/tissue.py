@@ -41,7 +41,6 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import UnknownName
@@ -138,8 +137,7 @@ class TissueLayer:
         self.normals = np.array(normals)
         self.regions = tuple(regions)
         self.n = len(regions)
-        self._cells = tuple(np.array(cells, dtype=int).reshape(-1, 2).T)
-        self._grid = np.zeros((nx, ny), dtype=bool)
+        self._cell_xy = np.array(cells, dtype=int).reshape(-1, 2)  # grid cell of each patch
         self._k = np.array([scene.regions[r].tissue.stiffness for r in regions])
         self._n_exp = np.array([scene.regions[r].tissue.exponent for r in regions])
         self._lam = np.array([scene.regions[r].tissue.damping for r in regions])
@@ -238,18 +236,28 @@ class TissueLayer:
         return self.state
 
     def _groups(self, pressed: np.ndarray) -> list[np.ndarray]:
-        """The pressed patches in connected groups (8-neighbours on the grid), one per tool."""
+        """The pressed patches in connected groups (8-neighbours on the grid), one per tool.
+        A few patches are pressed at a time: a search over them costs less than labelling
+        the grid every physics step."""
         index = np.flatnonzero(pressed)
         if index.size == 1:
             return [index]
-        grid = self._grid
-        grid[:] = False
-        grid[self._cells[0][index], self._cells[1][index]] = True
-        labels, count = ndimage.label(grid, structure=np.ones((3, 3), dtype=int))
-        if count == 1:
+        cells = self._cell_xy[index]
+        near = np.abs(cells[:, None, :] - cells[None, :, :]).max(axis=2) <= 1
+        if near.all():
             return [index]
-        of_patch = labels[self._cells[0][index], self._cells[1][index]]
-        return [index[of_patch == g] for g in range(1, count + 1)]
+        groups, left = [], set(range(index.size))
+        while left:
+            todo = [left.pop()]
+            group = list(todo)
+            while todo:
+                for j in np.flatnonzero(near[todo.pop()]):
+                    if j in left:
+                        left.remove(j)
+                        todo.append(j)
+                        group.append(j)
+            groups.append(index[np.sort(group)])
+        return groups
 
     @property
     def plate_force(self) -> float:
