@@ -251,7 +251,7 @@ class TissueLayer:
             todo = [left.pop()]
             group = list(todo)
             while todo:
-                for j in np.flatnonzero(near[todo.pop()]):
+                for j in np.flatnonzero(near[todo.pop()]).tolist():
                     if j in left:
                         left.remove(j)
                         todo.append(j)
