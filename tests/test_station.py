@@ -4,6 +4,7 @@ and its simulation (the plate's combined rate, each hand's own)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,10 +17,13 @@ from massage_opt.errors import CollisionError, InvalidInput, UnknownName
 from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
-from massage_opt.pipeline import run_station
+from massage_opt.pipeline import prepare_station, run_station
 from massage_opt.planner.station import arm_problems
 from massage_opt.problem import load_problem
 from massage_opt.sim.faults import StiffnessStep
+
+KNOTS = 30  # as the shared fixtures (conftest.py)
+
 
 
 def test_single_layout_is_todays_arm(robot, scene):
@@ -171,3 +175,34 @@ def test_one_arms_stop_stops_both(station, station_beat):
         assert "protective_stop" in set(log.phase.tolist()), name
     events = [e for lg in run.logs.values() for e in lg.events if e.get("kind") == "safety"]
     assert events
+
+
+def test_one_handed_technique_on_two_arms_parks_the_other(station):
+    """A press on the dual station: the right arm (the shenshu side) presses, the left holds
+    its rest pose; the pair is still checked at every sample."""
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    ready = prepare_station(problem, station, cycles=1)
+    assert list(ready.plan.plans) == ["right"] and set(ready.plan.parked) == {"left"}
+    hold = ready.sessions["left"]
+    np.testing.assert_array_equal(hold.q, np.tile(station.arm("left").home, (hold.n_samples, 1)))
+    assert ready.sessions["right"].n_samples == hold.n_samples
+    assert ready.distances.ok and not ready.plan.alternate
+    assert ready.rate == pytest.approx(ready.plan.plans["right"].frequency)
+    run = run_station(ready, duration=3.0)
+    assert run.idle == ("left",) and list(run.logs) == ["right"]
+
+
+def test_bilateral_press_moves_both_palms_in_step(station):
+    """Both palms on the Zhishi pair (BL52, 10 cm either side of the spine; the Shenshu
+    pair, 5 cm out, leaves two 10 cm palms no 3 cm between them)."""
+    problem = dataclasses.replace(load_problem("press").with_solver(knots=KNOTS),
+                                  hands="together", bilateral="zhishi")  # fmt: skip
+    ready = prepare_station(problem, station, cycles=1)
+    plans = ready.plan.plans
+    assert set(plans) == {"left", "right"} and not ready.plan.alternate
+    assert plans["left"].period == pytest.approx(plans["right"].period)
+    assert {p.info.target for p in plans.values()} == {"zhishi", "zhishi_left"}
+    # in step: both palms press deepest at the same knots
+    depth = {n: p.template.position[:, 2] for n, p in plans.items()}
+    assert np.corrcoef(depth["left"], depth["right"])[0, 1] > 0.99
+    assert ready.distances.ok

@@ -256,7 +256,6 @@ def build_ocp(
     tool_speed: float | None = None,
     near_distance: float = 0.05,
     opti: ca.Opti | None = None,
-    rate_margin: float = RATE_MARGIN,
 ) -> OCP:
     """Build the OCP of one cycle of ``problem`` for ``robot`` in ``scene``.
 
@@ -287,8 +286,6 @@ def build_ocp(
         opti: Declare the OCP in this Opti, shared with another arm's
             (:mod:`massage_opt.ocp.pair`): the objective is then the caller's to set (from
             ``OCP.cost_expr``), and so is the solver.
-        rate_margin: Fraction of the joint velocity, acceleration and jerk limits kept
-            free [-] (:data:`RATE_MARGIN`; more leaves the retimer room to catch up).
 
     Raises:
         UnknownName: An unknown objective.
@@ -312,7 +309,7 @@ def build_ocp(
     guess = initial_guess(robot, scene, problem.tool, template, np.array([0.0]))
     q_centre = guess[0]
 
-    inside = 1.0 - rate_margin
+    inside = 1.0 - RATE_MARGIN
     constraints: list[Constraint] = [
         # first: a constraint on u_k opens a stage
         JointJerkLimits(lim.jerk * c.jerk_scale * inside),

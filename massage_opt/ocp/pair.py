@@ -3,7 +3,7 @@ the least distance between the arms.
 
 Each arm keeps the whole of its own OCP (:func:`~massage_opt.ocp.build.build_ocp`: limits,
 template, skin and the links' clearances); the pair adds, at every knot, that the spheres
-covering one arm (:class:`~massage_opt.model.collision.SphereCover`, conservative: their
+covering one arm (:class:`~massage_opt.model.spheres.SphereCover`, conservative: their
 distance never exceeds the geometries') stay ``min_distance`` [m] from the other's. Only
 the sphere pairs that come within :data:`NEAR` of each other on the starting paths are
 constrained (a link near the base never meets the other arm); the final trajectory is
@@ -39,11 +39,6 @@ logger = logging.getLogger(__name__)
 
 #: Sphere pairs closer than this on the starting paths [m] get a distance constraint.
 NEAR = 0.15
-#: Fraction of the joint rate limits the pair keeps free [-]: both arms' cycles are
-#: retimed on their own timing, and a cycle planned at 0.999 of the acceleration and jerk
-#: limits for long stretches (the beat's strike) leaves Ruckig no room to catch up a 1e-5
-#: rad lag (it grew to 0.5 rad on the left arm's strike).
-PAIR_RATE_MARGIN = 0.01
 #: Sphere cover slack [m] (:class:`SphereCover`): coarser than the default, 37 spheres an
 #: arm instead of 87, each at most 3 cm wider than the link it covers.
 COVER_SLACK = 0.03
@@ -72,14 +67,7 @@ class PairOCP:
     def knot_distances(self, solutions: tuple[OCPSolution, OCPSolution]) -> np.ndarray:
         """Least sphere-cover distance between the arms at each knot (N+1,) [m] (over all
         sphere pairs, constrained or not)."""
-        a, b = self.covers
-        ra, rb = a.radii, b.radii
-        out = []
-        for qa, qb in zip(solutions[0].q, solutions[1].q, strict=True):
-            ca_, cb_ = a.centers(qa), b.centers(qb)
-            d = np.linalg.norm(ca_[:, None, :] - cb_[None, :, :], axis=2)
-            out.append(float(np.min(d - ra[:, None] - rb[None, :])))
-        return np.array(out)
+        return cover_distances(self.covers, (solutions[0].q, solutions[1].q))
 
 
 @dataclass
@@ -106,6 +94,27 @@ class PairSolution:
     def template_met(self) -> bool:
         """Whether both arms met their templates (sigma <= 1)."""
         return self.success and all(s.template_met for s in self.solutions)
+
+
+def pair_covers(arms: tuple[tuple[Any, Any, str], tuple[Any, Any, str]]
+                ) -> tuple[SphereCover, SphereCover]:  # fmt: skip
+    """The two arms' sphere covers (:data:`COVER_SLACK`), from ``(robot, scene, name)``."""
+    a, b = (SphereCover(robot, scene.robot_base, name, slack=COVER_SLACK)
+            for robot, scene, name in arms)  # fmt: skip
+    return a, b
+
+
+def cover_distances(covers: tuple[SphereCover, SphereCover],
+                    paths: tuple[np.ndarray, np.ndarray]) -> np.ndarray:  # fmt: skip
+    """Least distance between two sphere covers [m] at each sample of two joint paths
+    (K, n) taken at the same times: a lower bound of the arms' distance."""
+    a, b = covers
+    ra, rb = a.radii, b.radii
+    out = []
+    for qa, qb in zip(*paths, strict=True):
+        d = np.linalg.norm(a.centers(qa)[:, None, :] - b.centers(qb)[None, :, :], axis=2)
+        out.append(float(np.min(d - ra[:, None] - rb[None, :])))
+    return np.array(out)
 
 
 def _near_pairs(covers: tuple[SphereCover, SphereCover], paths: tuple[np.ndarray, np.ndarray],
@@ -156,12 +165,10 @@ def build_pair_ocp(
     opti = ca.Opti()
     N = int(knots if knots is not None else problems[0].solver.knots)
     ocps = tuple(
-        build_ocp(problem, robot, scene, knots=N, solver="ipopt", opti=opti,
-                  rate_margin=PAIR_RATE_MARGIN, **options)  # fmt: skip
+        build_ocp(problem, robot, scene, knots=N, solver="ipopt", opti=opti, **options)
         for problem, (robot, scene, _) in zip(problems, arms, strict=True)
     )
-    covers = tuple(SphereCover(robot, scene.robot_base, name, slack=COVER_SLACK)
-                   for robot, scene, name in arms)  # fmt: skip
+    covers = pair_covers(arms)
     paths = tuple(_resample(s.q, N + 1) for s in starts)
     pairs = _near_pairs(covers, paths, near)  # type: ignore[arg-type]
     if len(pairs):
@@ -216,4 +223,5 @@ def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
     return out
 
 
-__all__ = ["NEAR", "PairOCP", "PairSolution", "build_pair_ocp", "solve_pair_ocp"]
+__all__ = ["COVER_SLACK", "NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
+           "cover_distances", "pair_covers", "solve_pair_ocp"]  # fmt: skip

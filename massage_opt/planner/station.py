@@ -25,7 +25,13 @@ import numpy as np
 from massage_opt.errors import SolverFailure
 from massage_opt.model.collision import MIN_DISTANCE
 from massage_opt.model.station import Arm, Station
-from massage_opt.ocp.pair import PairSolution, build_pair_ocp, solve_pair_ocp
+from massage_opt.ocp.pair import (
+    PairSolution,
+    build_pair_ocp,
+    cover_distances,
+    pair_covers,
+    solve_pair_ocp,
+)
 from massage_opt.planner.plan import Plan, plan, plan_from_solution, resolve_problem
 from massage_opt.problem import Problem
 from massage_opt.techniques import get_technique
@@ -174,10 +180,18 @@ def _plan_pair(
     speed = {k: options[k] for k in ("tool_speed", "near_distance") if k in options}
     names = (a, b)
     starts = (plans[a].solution, plans[b].solution)
+    arm_pair = ((arms[a].robot, arms[a].scene, a), (arms[b].robot, arms[b].scene, b))
+    gaps = cover_distances(pair_covers(arm_pair), (starts[0].q, starts[1].q))
+    if gaps.min() >= min_distance:
+        # apart already: the pair's cost is the sum of the arms' own, so the two single
+        # optima are the pair's (the sessions' exact check follows in prepare_station)
+        solved = PairSolution(starts, True, "apart without coupling", 0, 0.0, float(gaps.min()))
+        for n in names:
+            plans[n].meta["pair"] = {"knot_distance": solved.knot_distance, "sphere_pairs": 0}
+        return plans, solved
     pair = build_pair_ocp(
         (problems[a], problems[b]),
-        ((arms[a].robot, arms[a].scene, a), (arms[b].robot, arms[b].scene, b)),
-        starts, knots=plans[a].info.knots, min_distance=min_distance, **speed,
+        arm_pair, starts, knots=plans[a].info.knots, min_distance=min_distance, **speed,
     )  # fmt: skip
     for ocp, start in zip(pair.ocps, starts, strict=True):
         ocp.set_template(start.period, start.amplitude)
