@@ -197,8 +197,10 @@ def _station_note(name: str, station: Mapping[str, Any], tech: Mapping[str, Any]
         for arm, h in station["hands"].items()
     )
     kinds = {"arm_arm": "arm-arm", "arm_table": "arm-table", "arm_body": "arm-body"}
+    ran = station.get("run_distances") or {}
     dist = ", ".join(
         f"{label} {100 * station['distances'][k]['distance']:.1f} cm"
+        + (f" ({100 * ran[k]['distance']:.1f} cm in the run)" if ran.get(k) else "")
         for k, label in kinds.items() if station["distances"].get(k)
     )  # fmt: skip
     return (
@@ -206,7 +208,7 @@ def _station_note(name: str, station: Mapping[str, Any], tech: Mapping[str, Any]
         f"{' / '.join(f'{f:.3f}' for f in per_arm)} Hz, half a cycle apart: "
         f"{station['planned_rate']:.3f} Hz planned at the station, {plate:.3f} Hz measured at "
         f"the plate; each hand ({station['hands'][next(iter(station['hands']))]['window']} "
-        f"window): {hands}. Least distances over the session, every 8 ms sample (minimum "
+        f"window): {hands}. Least distances over the planned session, every 8 ms sample (minimum "
         f"{100 * station['min_distance']:.0f} cm): {dist}."
     )
 

@@ -51,6 +51,9 @@ class Prepared:
             path [s] (how fast the arm could trace it at all), None if TOPPRA cannot
             parameterize it.
         robot, scene: What it was prepared for.
+        distances: The session's least distances of the arm to the table and (its links,
+            not the hand) to the body, at every sample [m] (None when prepared as one arm
+            of a station: :attr:`PreparedStation.distances` checks them all).
     """
 
     plan: Plan
@@ -60,6 +63,7 @@ class Prepared:
     time_optimal_period: float | None
     robot: Robot
     scene: Scene
+    distances: DistanceCheck | None = None
 
     @property
     def n_cycles(self) -> int:
@@ -132,6 +136,7 @@ def prepare(
     min_cycles: int = MIN_CYCLES,
     safety_limits: SafetyLimits | None = None,
     warm_start: Any = None,
+    min_distance: float = MIN_DISTANCE,
 ) -> Prepared:
     """Plan a technique, retime its cycle, make the session and check them all.
 
@@ -145,8 +150,12 @@ def prepare(
         min_cycles: Least number of cycles when ``cycles`` is None.
         safety_limits: E.g. the scene's, tightened for a patient (default: the scene's
             ISO/TS 15066 limits).
+        min_distance: Least distance [m] of the arm to the table and of its links (not
+            the hand) to the body, checked at every sample of the session.
 
     Raises:
+        CollisionError: The session brings the arm closer than ``min_distance`` to the
+            table or the body (the pair, the distance, the time).
         ForceLimitExceeded: The desired force exceeds the region's limit (region, limit [N],
             requested [N]) — checked on the plan, before anything is retimed.
         SpeedLimitExceeded: The tool moves too fast near the body (region, limit [m/s],
@@ -175,7 +184,11 @@ def prepare(
     full = session_of(cycle, robot, scene, cycles=cycles, min_time=min_time,
                       min_cycles=min_cycles)  # fmt: skip
     report = check_plan(full, limits, scene, robot)
-    return Prepared(p, cycle, full, report, time_optimal_period(p, robot), robot, scene)
+    geometry = StationGeometry([("arm", robot, scene.robot_base)], scene)
+    distances = geometry.check([full.q], full.t, minimum=min_distance)
+    distances.raise_if_below()
+    return Prepared(p, cycle, full, report, time_optimal_period(p, robot), robot, scene,
+                    distances)  # fmt: skip
 
 
 @dataclass

@@ -52,6 +52,7 @@ from massage_opt.analysis.recording import Recording
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.errors import FileFormatError, InvalidInput, MassageOptError, UnknownTechnique
 from massage_opt.model.body import default_scene
+from massage_opt.model.collision import StationGeometry
 from massage_opt.model.robot import load_robot
 from massage_opt.model.station import load_station
 from massage_opt.pipeline import (
@@ -569,9 +570,17 @@ def _run(
 
 def station_summary(ready: PreparedStation, run: StationRun, technique: str) -> dict[str, Any]:
     """A two-arm run in figures: the planned rates, each hand's measured rate, contact
-    fraction and peak, and the least distances (planned sessions, every control period)."""
+    fraction and peak, and the least distances, of the planned sessions and of the run's
+    measured joints (every control period; an idle arm at its planned hold)."""
     hands = hands_summary(run.logs, run.combined, technique)
     pair = ready.plan.pair
+    station = ready.station
+    geometry = StationGeometry([(a.name, a.robot, a.base) for a in station.arms],
+                               station.scene)  # fmt: skip
+    k = len(run.combined.t)
+    measured = [run.logs[a.name].q if a.name in run.logs else ready.sessions[a.name].q[:k]
+                for a in station.arms]  # fmt: skip
+    ran = geometry.check(measured, run.combined.t, minimum=ready.plan.min_distance)
     return {
         "arms": [a.name for a in ready.station.arms],
         "layout": ready.station.layout,
@@ -579,7 +588,8 @@ def station_summary(ready: PreparedStation, run: StationRun, technique: str) -> 
         "per_arm_frequency": {n: p.frequency for n, p in ready.plan.plans.items()},  # [Hz]
         "hands": {n: asdict(h) for n, h in hands.items()},
         "min_distance": ready.plan.min_distance,  # [m] the least allowed
-        "distances": ready.distances.as_dict(),  # [m] checked at every 8 ms sample
+        "distances": ready.distances.as_dict(),  # [m] planned, at every 8 ms sample
+        "run_distances": ran.as_dict(),  # [m] the simulated run's measured joints
         "pair": None if pair is None else {
             "knot_distance": pair.knot_distance, "iterations": pair.iterations,
             "solve_time": pair.solve_time, "status": pair.status},
@@ -597,12 +607,13 @@ def station_text(technique: str, summary: dict[str, Any]) -> str:
         lines.append(f"  {name} hand: {h['rate']:.3f} Hz, in contact "
                      f"{100 * h['contact_fraction']:.0f} % of the {h['window']} window, "
                      f"peak {h['peak']:.1f} N")  # fmt: skip
-    d = summary["distances"]
+    planned, ran = summary["distances"], summary["run_distances"]
     for kind in ("arm_arm", "arm_table", "arm_body"):
-        if kind in d:
-            e = d[kind]
-            lines.append(f"  least {kind.replace('_', '-')} distance {100 * e['distance']:.1f} cm "
-                         f"(minimum {100 * summary['min_distance']:.1f} cm)")  # fmt: skip
+        if planned.get(kind) and ran.get(kind):
+            lines.append(f"  least {kind.replace('_', '-')} distance: planned "
+                         f"{100 * planned[kind]['distance']:.1f} cm, in the run "
+                         f"{100 * ran[kind]['distance']:.1f} cm (minimum "
+                         f"{100 * summary['min_distance']:.1f} cm)")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -154,7 +154,7 @@ def test_arm_in_the_table(robot, scene):
     with pytest.raises(CollisionError) as info:
         st.check([np.stack([robot.q_home, q])], t=np.array([0.0, 0.5])).raise_if_below()
     assert info.value.pair == ("left/Link_4", "table")
-    assert info.value.distance == pytest.approx(d.arm_table) and info.value.where == "t=0.500 s"
+    assert info.value.distance == pytest.approx(d.arm_table) and info.value.where == "at t=0.500 s"
 
 
 def test_arm_link_inside_the_body(robot, scene):

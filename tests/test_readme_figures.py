@@ -90,6 +90,7 @@ def _report():
                     "arm_arm": {"distance": 0.0412}, "arm_table": {"distance": 0.149},
                     "arm_body": {"distance": 0.0898},
                 },
+                "run_distances": {"arm_arm": {"distance": 0.0398}},
             }
         },
         "wall_time": 123.4,
@@ -133,7 +134,8 @@ def test_render_quotes_the_report(figures):
     assert "Safety events under the watchdog (ISO/TS 15066 limits): 0." in flat
     assert "The beat runs on two arms (dual layout), each at 1.389 Hz" in flat
     assert "2.778 Hz planned at the station" in flat
-    assert "left 1.389 Hz, in contact 21 %" in flat and "arm-arm 4.1 cm" in flat
+    assert "left 1.389 Hz, in contact 21 %" in flat
+    assert "arm-arm 4.1 cm (4.0 cm in the run), arm-table 14.9 cm," in flat
     # the machine-dependent figures are only in the unchecked block, labelled
     assert "123" not in text and "2.5" not in text
     timing = " ".join(blocks["reproduce-timing"].split())

@@ -289,7 +289,10 @@ class StationGeometry:
             raise InvalidInput("trajectories", [q.shape for q in qs], "K >= 1 samples each")
         t = SERVO_PERIOD * np.arange(k) if t is None else finite_array("t", t, (k,))
         minimum = positive("minimum", minimum, allow_zero=True)
-        rows = [self._evaluate(q) for q in np.concatenate(qs, axis=1)]
+        # a session repeats its cycle sample for sample: each distinct configuration once
+        distinct, index = np.unique(np.concatenate(qs, axis=1), axis=0, return_inverse=True)
+        found = [self._evaluate(q) for q in distinct]
+        rows = [found[i] for i in np.ravel(index)]
         values = {kind: np.array([r.get(kind, (math.inf,))[0] for r in rows]) for kind in KINDS}
         worst = {}
         for kind in self._ranges:

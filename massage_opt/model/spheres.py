@@ -22,6 +22,10 @@ from massage_opt.model.collision import arm_geometry, hand_links
 from massage_opt.model.kinematics import CasadiKinematics
 from massage_opt.model.robot import Robot
 
+#: Slack [m] of the optimizer's covers: coarser than :class:`SphereCover`'s default, 37
+#: spheres an arm instead of 87, each at most 3 cm wider than the link it covers.
+COVER_SLACK = 0.03
+
 
 @dataclass(frozen=True)
 class Sphere:
@@ -140,4 +144,4 @@ class SphereCover:
         return self._function
 
 
-__all__ = ["Sphere", "SphereCover"]
+__all__ = ["COVER_SLACK", "Sphere", "SphereCover"]

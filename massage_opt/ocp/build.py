@@ -27,7 +27,9 @@ import pinocchio as pin
 
 from massage_opt.errors import InvalidInput, UnknownName, UnreachablePose
 from massage_opt.model.body import Scene
+from massage_opt.model.collision import MIN_DISTANCE
 from massage_opt.model.kinematics import CasadiKinematics, frame_id, frame_pose, solve_ik
+from massage_opt.model.spheres import COVER_SLACK, SphereCover
 from massage_opt.ocp.constraints import (
     Constraint,
     FlangeClearance,
@@ -35,6 +37,7 @@ from massage_opt.ocp.constraints import (
     JointJerkLimits,
     JointPositionLimits,
     JointVelocityLimits,
+    LinkClearance,
     Stage,
     SurfaceClearance,
     TemplateOrientation,
@@ -70,6 +73,10 @@ SIGMA_FREE = 1e3
 
 #: Range of the minimum-period OCP's period, in requested periods [-].
 PERIOD_RANGE = (0.05, 50.0)
+
+#: Spheres closer than this to the table or the skin on the starting path [m], beyond the
+#: least distance, get a clearance constraint.
+CLEARANCE_NEAR = 0.10
 
 #: Weight of the fitting terms in the feasibility OCPs [-]: small enough to leave the
 #: optimum (period or stroke) unbiased, large enough to make the solution unique.
@@ -182,6 +189,25 @@ class OCP:
         configure_solver(self, solver)
 
 
+def _link_clearance(robot: Any, scene: Scene, path: np.ndarray,
+                    minimum: float) -> LinkClearance:  # fmt: skip
+    """The :class:`LinkClearance` of the spheres that come within :data:`CLEARANCE_NEAR` of
+    the table top (over its footprint) or of the skin (the arm's links) along ``path``."""
+    cover = SphereCover(robot, scene.robot_base, slack=COVER_SLACK)
+    r = cover.radii
+    hand = np.array([s.hand for s in cover.spheres])
+    (cx, cy), (hx, hy) = scene.table_center, scene.table_half_extents
+    table = np.zeros(len(r), dtype=bool)
+    body = np.zeros(len(r), dtype=bool)
+    for q in path:
+        c = cover.centers(q)
+        over = (np.abs(c[:, 0] - cx) <= hx + r) & (np.abs(c[:, 1] - cy) <= hy + r)
+        table |= over & (c[:, 2] - r - scene.table_height < minimum + CLEARANCE_NEAR)
+        gap = c[:, 2] - scene.surface_height(c[:, 0], c[:, 1]) - r
+        body |= ~hand & (gap < minimum + CLEARANCE_NEAR)
+    return LinkClearance(scene, cover, np.flatnonzero(table), np.flatnonzero(body), minimum)
+
+
 def world_kinematics(robot: Any, scene: Scene, frame: str) -> ca.Function:
     """CasADi function q -> (p [m], R) of ``frame`` in the world (robot base pose applied),
     from the CasADi twin of the Pinocchio model."""
@@ -256,6 +282,7 @@ def build_ocp(
     tool_speed: float | None = None,
     near_distance: float = 0.05,
     opti: ca.Opti | None = None,
+    link_clearance: float | None = MIN_DISTANCE,
 ) -> OCP:
     """Build the OCP of one cycle of ``problem`` for ``robot`` in ``scene``.
 
@@ -286,6 +313,10 @@ def build_ocp(
         opti: Declare the OCP in this Opti, shared with another arm's
             (:mod:`massage_opt.ocp.pair`): the objective is then the caller's to set (from
             ``OCP.cost_expr``), and so is the solver.
+        link_clearance: Least distance [m] of the arm's links to the table and (not the
+            hand) to the skin, on the spheres that come within :data:`CLEARANCE_NEAR` of
+            them on the starting path (:class:`~massage_opt.ocp.constraints.LinkClearance`),
+            in the fit; None: no such constraint.
 
     Raises:
         UnknownName: An unknown objective.
@@ -306,7 +337,8 @@ def build_ocp(
     fk_flange = world_kinematics(robot, scene, robot.flange_frame)
 
     # centre posture: IK at the template's first knot (a reachable, comfortable posture)
-    guess = initial_guess(robot, scene, problem.tool, template, np.array([0.0]))
+    guess = initial_guess(robot, scene, problem.tool, template,
+                          np.linspace(0.0, template.period, 9)[:-1])  # fmt: skip
     q_centre = guess[0]
 
     inside = 1.0 - RATE_MARGIN
@@ -322,6 +354,11 @@ def build_ocp(
         TemplatePosition(c.position_tolerance),
         TemplateOrientation(math.radians(c.orientation_tolerance)),
     ]
+    if link_clearance is not None and objective == "fit":
+        # the fit only: the feasibility OCPs bound what the arm's limits allow (inactive
+        # clearances would still move IPOPT to other local optima of the stroke), and the
+        # plan and its trajectory keep the clearance, checked at every sample
+        constraints.append(_link_clearance(robot, scene, guess, float(link_clearance)))
     if tool_speed is not None:
         q_sym, dq_sym = ca.SX.sym("q", n), ca.SX.sym("dq", n)
         p_sym = fk_tool(q_sym)[0]

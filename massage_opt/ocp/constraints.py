@@ -321,8 +321,65 @@ class ToolSpeedNearBody(Constraint):
         return float(max(np.max(excess), 0.0))
 
 
+@dataclass
+class LinkClearance(Constraint):
+    """The spheres that cover the arm (:class:`~massage_opt.model.spheres.SphereCover`)
+    stay ``minimum`` [m] above the table top (``table``: their indices) and, for the arm's
+    own links (``body``; not the hand, the tool that touches the skin), above the skin.
+
+    Above the skin is a vertical gap of ``(r + minimum) / COS_SLOPE``: on the back's slopes
+    (under 18 deg) that keeps the true gap at least ``minimum``. Only the spheres near the
+    table or the body on the OCP's starting path are listed (the distances that matter);
+    the final trajectory's exact distances are checked at every sample afterwards
+    (:class:`~massage_opt.model.collision.StationGeometry`). Violation: shortfall [m] of the
+    finely sampled spheres (Pinocchio kinematics).
+    """
+
+    scene: Scene
+    cover: Any  # SphereCover of the arm
+    table: np.ndarray  # sphere indices checked against the table top
+    body: np.ndarray  # sphere indices checked against the skin
+    minimum: float
+    name = "link_clearance"
+    unit = "m"
+    COS_SLOPE = 0.95
+
+    def __post_init__(self) -> None:
+        self._centers = self.cover.casadi_centers()
+        self._r = self.cover.radii
+
+    def add(self, opti: ca.Opti, stage: Stage) -> None:
+        if not (len(self.table) or len(self.body)):
+            return
+        c = self._centers(stage.q)
+        if len(self.table):
+            rows = self.table.tolist()
+            opti.subject_to(c[2, rows].T >= self.scene.table_height + self.minimum
+                            + self._r[self.table])  # fmt: skip
+        for i in self.body.tolist():
+            gap = c[2, i] - self.scene.surface_height(c[0, i], c[1, i])
+            opti.subject_to(gap >= (self._r[i] + self.minimum) / self.COS_SLOPE)
+
+    def margins(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(table margins, body margins) [m] of the listed spheres at ``q`` (>= 0: kept)."""
+        c, r = self.cover.centers(q), self._r
+        t, b = self.table, self.body
+        table = c[t, 2] - r[t] - self.scene.table_height - self.minimum
+        gap = c[b, 2] - self.scene.surface_height(c[b, 0], c[b, 1])
+        return table, gap - (r[b] + self.minimum) / self.COS_SLOPE
+
+    def violation(self, samples: Samples) -> float:
+        worst = 0.0
+        for q in samples.q:
+            for m in self.margins(q):
+                if m.size:
+                    worst = max(worst, float(-m.min()))
+        return worst
+
+
 __all__ = [
     "Constraint",
+    "LinkClearance",
     "ToolSpeedNearBody",
     "FlangeClearance",
     "JointAccelerationLimits",

@@ -24,7 +24,7 @@ import numpy as np
 
 from massage_opt.errors import InvalidInput
 from massage_opt.model.collision import MIN_DISTANCE
-from massage_opt.model.spheres import SphereCover
+from massage_opt.model.spheres import COVER_SLACK, SphereCover
 from massage_opt.ocp.build import OCP, build_ocp
 from massage_opt.ocp.solve import (
     OCPSolution,
@@ -39,9 +39,6 @@ logger = logging.getLogger(__name__)
 
 #: Sphere pairs closer than this on the starting paths [m] get a distance constraint.
 NEAR = 0.15
-#: Sphere cover slack [m] (:class:`SphereCover`): coarser than the default, 37 spheres an
-#: arm instead of 87, each at most 3 cm wider than the link it covers.
-COVER_SLACK = 0.03
 
 
 @dataclass
@@ -223,5 +220,5 @@ def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
     return out
 
 
-__all__ = ["COVER_SLACK", "NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
+__all__ = ["NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
            "cover_distances", "pair_covers", "solve_pair_ocp"]  # fmt: skip
