@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from massage_opt.errors import InfeasibleTechnique, UnknownName
 from massage_opt.model.kinematics import frame_pose
+from massage_opt.model.spheres import SphereCover
 from massage_opt.ocp import build_ocp, check_solution, solve_ocp
+from massage_opt.ocp.constraints import LinkClearance
 from massage_opt.pipeline import prepare
 from massage_opt.planner import load_plan, plan
 from massage_opt.problem import load_problem
@@ -359,3 +363,21 @@ def test_beat_retimes_exactly_at_every_feasible_rate(robot, scene, frequency):
     stretched = retime(p, robot.limits, method="ruckig", duration=0.6 * p.period,
                        allow_stretch=True)  # fmt: skip
     assert not stretched.meta["timing"]["exact"] and stretched.check(robot.limits).ok
+
+
+def test_links_keep_off_the_table_and_the_body(robot, scene, prepared):
+    """The fit bounds the spheres near the table or the skin; the session is checked with
+    the exact geometry at every sample; the constraint measures a link in the table."""
+    press = prepared["press"]
+    assert press.distances is not None and press.distances.ok
+    for kind in ("arm_table", "arm_body"):
+        assert np.all(getattr(press.distances, kind) >= 0.03), kind
+    ocp = build_ocp(load_problem("beat"), robot, scene, knots=20)
+    (clear,) = [c for c in ocp.constraints if isinstance(c, LinkClearance)]
+    assert len(clear.body) and not any(clear.cover.spheres[i].hand for i in clear.body)
+    # an arm standing on the table top, 2 cm above it: its base is inside the 3 cm margin
+    low = SphereCover(robot, pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.72])))
+    on_table = LinkClearance(scene, low, np.arange(len(low.radii)), np.array([], int), 0.03)
+    at_home = SimpleNamespace(q=np.array([robot.q_home]))
+    assert on_table.violation(at_home) > 0.02
+    assert clear.violation(at_home) == 0.0
