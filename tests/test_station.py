@@ -18,8 +18,9 @@ from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
 from massage_opt.pipeline import prepare_station, run_station
-from massage_opt.planner.station import arm_problems
+from massage_opt.planner.station import arm_problems, station_feasibility
 from massage_opt.problem import load_problem
+from massage_opt.safety import SafetyLimits
 from massage_opt.sim.faults import StiffnessStep
 
 KNOTS = 30  # as the shared fixtures (conftest.py)
@@ -206,3 +207,18 @@ def test_bilateral_press_moves_both_palms_in_step(station):
     depth = {n: p.template.position[:, 2] for n, p in plans.items()}
     assert np.corrcoef(depth["left"], depth["right"])[0, 1] > 0.99
     assert ready.distances.ok
+
+
+def test_the_pairs_feasibility_is_the_combined_rate(station):
+    """Both arms in one minimum-period OCP (one shared period, 3 cm apart) from each arm's
+    own optimum: the station strikes faster than the expert's 2.79 Hz at the full stroke,
+    and no faster than twice the slower arm alone."""
+    limits = SafetyLimits.from_scene(station.scene)
+    found = station_feasibility(load_problem("beat"), station, knots=20,
+                                tool_speed=limits.contact_speed("lumbar"),
+                                near_distance=limits.near_distance)  # fmt: skip
+    alone = min(a.max_frequency_at_amplitude for a in found.per_arm.values())
+    assert set(found.per_arm) == {"left", "right"}
+    assert 2.79 < found.max_rate_at_amplitude <= 2 * alone * (1 + 1e-6)
+    assert found.max_amplitude_at_rate == pytest.approx(0.165)
+    assert found.status == {"frequency": "Solve_Succeeded", "amplitude": "Solve_Succeeded"}

@@ -147,8 +147,9 @@ def build_pair_ocp(
         min_distance: Least distance between the arms [m].
         near: See ``starts`` [m].
         options: For :func:`~massage_opt.ocp.build.build_ocp` (``tool_speed``,
-            ``near_distance``, ``solver`` is always IPOPT: fatrop's stage structure
-            does not span two arms).
+            ``near_distance``, ``objective``: a feasibility OCP shares its period or stroke
+            between the arms; ``solver`` is always IPOPT: fatrop's stage structure does not
+            span two arms).
 
     Raises:
         InvalidInput: The problems' periods differ, or a bad ``min_distance``.
@@ -168,6 +169,9 @@ def build_pair_ocp(
     covers = pair_covers(arms)
     paths = tuple(_resample(s.q, N + 1) for s in starts)
     pairs = _near_pairs(covers, paths, near)  # type: ignore[arg-type]
+    for key in ("h", "amplitude"):  # a feasibility OCP: one period / stroke for both
+        if key in ocps[0].free:
+            opti.subject_to(ocps[0].free[key] == ocps[1].free[key])
     if len(pairs):
         fa, fb = (c.casadi_centers() for c in covers)
         ra, rb = covers[0].radii[pairs[:, 0]], covers[1].radii[pairs[:, 1]]

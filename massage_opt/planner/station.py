@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from massage_opt.errors import SolverFailure
+from massage_opt.errors import InvalidInput, SolverFailure
 from massage_opt.model.collision import MIN_DISTANCE
 from massage_opt.model.station import Arm, Station
 from massage_opt.ocp.pair import (
@@ -32,6 +33,7 @@ from massage_opt.ocp.pair import (
     pair_covers,
     solve_pair_ocp,
 )
+from massage_opt.planner.feasibility import Achievable, find_achievable
 from massage_opt.planner.plan import Plan, plan, plan_from_solution, resolve_problem
 from massage_opt.problem import Problem
 from massage_opt.techniques import get_technique
@@ -157,6 +159,72 @@ def plan_station(
     return out
 
 
+@dataclass(frozen=True)
+class StationAchievable:
+    """What two alternating arms can do together (:func:`station_feasibility`).
+
+    Attributes:
+        max_rate_at_amplitude: Fastest strike rate of the station at the requested stroke
+            [Hz]: the arms' shared minimum period, both in one OCP with the distance
+            between them, times the number of arms.
+        max_amplitude_at_rate: Largest common stroke at the requested station rate [m].
+        per_arm: Each arm's own feasibility (:class:`Achievable`), the starts of the pair.
+        status: The pair OCPs' solver status, per objective.
+        search_time: Wall-clock time [s].
+    """
+
+    max_rate_at_amplitude: float
+    max_amplitude_at_rate: float
+    per_arm: dict[str, Achievable]
+    status: dict[str, str]
+    search_time: float
+
+
+def station_feasibility(
+    technique_or_problem: Any,
+    station: Station,
+    *,
+    knots: int | None = None,
+    min_distance: float = MIN_DISTANCE,
+    **options: Any,
+) -> StationAchievable:
+    """The feasibility OCPs of an alternating technique on two arms: each arm's own
+    (:func:`~massage_opt.planner.feasibility.find_achievable`, several cold starts), then
+    both arms in one minimum-period OCP and one maximum-stroke OCP, sharing the period or
+    the stroke and keeping ``min_distance`` [m] apart, started from the arms' optima.
+
+    Raises:
+        InvalidInput: Not two arms taking turns (:func:`hands` is not ``"alternate"``).
+    """
+    t0 = time.perf_counter()
+    problem = resolve_problem(technique_or_problem)
+    if hands(problem, station) != "alternate":
+        raise InvalidInput("technique_or_problem", problem.name,
+                           "an alternating technique (the beat) on a station of two arms")
+    problems = arm_problems(problem, station)
+    a, b = tuple(problems)
+    arm_pair = ((station.arm(a).robot, station.arm(a).scene, a),
+                (station.arm(b).robot, station.arm(b).scene, b))  # fmt: skip
+    per_arm, found = {}, {}
+    for (robot, scene, name) in arm_pair:
+        per_arm[name], found[name] = find_achievable(problems[name], robot, scene, knots=knots,
+                                                     **options)  # fmt: skip
+    N = per_arm[a].knots
+    figures, status = {}, {}
+    for objective, key in (("min_period", "frequency"), ("max_amplitude", "amplitude")):
+        starts = (found[a][key], found[b][key])
+        pair = build_pair_ocp((problems[a], problems[b]), arm_pair, starts, knots=N,
+                              min_distance=min_distance, objective=objective, **options)
+        solved = solve_pair_ocp(pair, starts)
+        status[key] = solved.status
+        sol = solved.solutions[0]
+        ok = solved.template_met
+        figures[key] = (len(problems) / sol.period if key == "frequency" else sol.amplitude
+                        ) if ok else math.nan  # fmt: skip
+    return StationAchievable(figures["frequency"], figures["amplitude"], per_arm, status,
+                             time.perf_counter() - t0)  # fmt: skip
+
+
 def _plan_pair(
     problems: dict[str, Problem],
     plans: dict[str, Plan],
@@ -209,4 +277,5 @@ def _plan_pair(
     return out, solved
 
 
-__all__ = ["StationPlan", "arm_problems", "hands", "plan_station", "working_arm"]
+__all__ = ["StationAchievable", "StationPlan", "arm_problems", "hands", "plan_station",
+           "station_feasibility", "working_arm"]  # fmt: skip
