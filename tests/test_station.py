@@ -194,15 +194,16 @@ def test_one_handed_technique_on_two_arms_parks_the_other(station):
 
 
 def test_bilateral_press_moves_both_palms_in_step(station):
-    """Both palms on the Zhishi pair (BL52, 10 cm either side of the spine; the Shenshu
-    pair, 5 cm out, leaves two 10 cm palms no 3 cm between them)."""
+    """Both palms on the Jianjing pair (GB21, 13 cm either side of the spine, on the
+    shoulders). On the lumbar points (5 and 10 cm out) the mirrored hands' side modules,
+    which face each other across the spine, leave no 3 cm between them."""
     problem = dataclasses.replace(load_problem("press").with_solver(knots=KNOTS),
-                                  hands="together", bilateral="zhishi")  # fmt: skip
+                                  hands="together", bilateral="jianjing", region="")  # fmt: skip
     ready = prepare_station(problem, station, cycles=1)
     plans = ready.plan.plans
     assert set(plans) == {"left", "right"} and not ready.plan.alternate
     assert plans["left"].period == pytest.approx(plans["right"].period)
-    assert {p.info.target for p in plans.values()} == {"zhishi", "zhishi_left"}
+    assert {p.info.target for p in plans.values()} == {"jianjing", "jianjing_left"}
     # in step: both palms press deepest at the same knots
     depth = {n: p.template.position[:, 2] for n, p in plans.items()}
     assert np.corrcoef(depth["left"], depth["right"])[0, 1] > 0.99

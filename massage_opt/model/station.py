@@ -189,8 +189,11 @@ def load_station(
         layout[name] = (layout[name][0], base)
     home = solve_ik(robot, pin.SE3(HOME_PALM_ROTATION, _DUAL_HOME), "palm", q0=robot.q_home,
                     restarts=0, position_tolerance=1e-10, rotation_tolerance=1e-10).q  # fmt: skip
+    # each arm its own Robot (the models are shared): its q_home is the arm's rest pose,
+    # which the planner's tool-yaw preference and the sessions start from
+    arm_robot = dataclasses.replace(robot, q_home=home, data=robot.model.createData())
     out = tuple(
-        Arm(name, robot, dataclasses.replace(scene, robot_base=base), side, home.copy())
+        Arm(name, arm_robot, dataclasses.replace(scene, robot_base=base), side, home.copy())
         for name, (side, base) in layout.items()
     )
     station = Station(out, LAYOUTS[2])

@@ -343,6 +343,7 @@ class LinkClearance(Constraint):
     name = "link_clearance"
     unit = "m"
     COS_SLOPE = 0.95
+    KNOT_MARGIN = 0.005  # [m] more at the knots, so that the samples between keep minimum
 
     def __post_init__(self) -> None:
         self._centers = self.cover.casadi_centers()
@@ -352,13 +353,14 @@ class LinkClearance(Constraint):
         if not (len(self.table) or len(self.body)):
             return
         c = self._centers(stage.q)
+        least = self.minimum + self.KNOT_MARGIN
         if len(self.table):
             rows = self.table.tolist()
-            opti.subject_to(c[2, rows].T >= self.scene.table_height + self.minimum
+            opti.subject_to(c[2, rows].T >= self.scene.table_height + least
                             + self._r[self.table])  # fmt: skip
         for i in self.body.tolist():
             gap = c[2, i] - self.scene.surface_height(c[0, i], c[1, i])
-            opti.subject_to(gap >= (self._r[i] + self.minimum) / self.COS_SLOPE)
+            opti.subject_to(gap >= (self._r[i] + least) / self.COS_SLOPE)
 
     def margins(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(table margins, body margins) [m] of the listed spheres at ``q`` (>= 0: kept)."""

@@ -39,6 +39,9 @@ logger = logging.getLogger(__name__)
 
 #: Sphere pairs closer than this on the starting paths [m] get a distance constraint.
 NEAR = 0.15
+#: The knots keep this much more than the least distance [m]: the constraint holds at the
+#: knots, and between them the arms' samples came 0.3 mm closer on a bilateral press.
+KNOT_MARGIN = 0.005
 
 
 @dataclass
@@ -175,7 +178,7 @@ def build_pair_ocp(
     if len(pairs):
         fa, fb = (c.casadi_centers() for c in covers)
         ra, rb = covers[0].radii[pairs[:, 0]], covers[1].radii[pairs[:, 1]]
-        bound = ca.DM((ra + rb + min_distance) ** 2)
+        bound = ca.DM((ra + rb + min_distance + KNOT_MARGIN) ** 2)
         for k in range(N):
             na, nb = ocps[0].n, ocps[1].n
             ca_ = fa(ocps[0].X[k][:na])[:, pairs[:, 0].tolist()]
@@ -224,5 +227,5 @@ def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
     return out
 
 
-__all__ = ["NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
+__all__ = ["KNOT_MARGIN", "NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
            "cover_distances", "pair_covers", "solve_pair_ocp"]  # fmt: skip

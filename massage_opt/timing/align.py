@@ -4,8 +4,10 @@ Each arm's session (:func:`~massage_opt.timing.session.session`) starts its cycl
 its own approach ends, and may start its periodic cycle at another sample (the beat starts
 at its top, away from the skin). Arms planned against one clock (the alternating beat:
 the second arm's cycle half a period behind) keep their relative timing only if each
-session's cycles start at the same cycle phase of that clock: :func:`align_sessions` waits
-at home, at rest, before the approach of the arms that would be early, and holds the
+session's cycles start at the same cycle phase of that clock, and an arm must not start
+its strokes while the other is still on its way in: :func:`align_sessions` waits at home,
+at rest, before the approach of the arms that would be early, so that no technique starts
+before the longest approach has ended and every cycle runs on one clock, and holds the
 retracted arms at rest until the last one is home, so that every session has one length.
 """
 
@@ -70,11 +72,18 @@ def align_sessions(sessions: Sequence[Trajectory], cycle_period: float) -> list[
     if cycle < 1 or abs(cycle * dt - cycle_period) > 1e-9:
         raise InvalidInput("cycle_period", cycle_period, f"a multiple of {dt} s")
     timed = [i for i, s in enumerate(sessions) if "session" in s.meta]
+    ends = {i: round(float(sessions[i].meta["session"]["approach_duration"]) / dt)
+            for i in timed}  # fmt: skip
     clocks = {i: round(_cycle_clock(sessions[i]) / dt) for i in timed}
-    latest = max(clocks.values(), default=0)
+    # no arm starts its technique before every approach has ended (an arm still
+    # approaching would cross the other's strokes), and all keep one cycle clock
+    last = max(timed, key=lambda i: ends[i], default=None)
     out = []
     for i, s in enumerate(sessions):
-        delay = (latest - clocks[i]) % cycle if i in timed else 0
+        delay = 0
+        if i in timed and last is not None:
+            wait = ends[last] - ends[i]
+            delay = wait + (clocks[last] - (clocks[i] + wait)) % cycle
         if delay:
             s = concatenate([hold(s.q[0], s, delay + 1, "approach"), s], meta=dict(s.meta))
             s.meta["session"] = {**s.meta["session"], "start_delay": delay * dt}
