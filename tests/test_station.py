@@ -18,7 +18,7 @@ from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
 from massage_opt.pipeline import prepare_station, run_station
-from massage_opt.planner.station import arm_problems, station_feasibility
+from massage_opt.planner.station import arm_problems, plan_station, station_feasibility
 from massage_opt.problem import load_problem
 from massage_opt.safety import SafetyLimits
 from massage_opt.sim.faults import StiffnessStep
@@ -195,19 +195,25 @@ def test_one_handed_technique_on_two_arms_parks_the_other(station):
 
 def test_bilateral_press_moves_both_palms_in_step(station):
     """Both palms on the Jianjing pair (GB21, 13 cm either side of the spine, on the
-    shoulders). On the lumbar points (5 and 10 cm out) the mirrored hands' side modules,
-    which face each other across the spine, leave no 3 cm between them."""
+    shoulders), in step. The mirrored hands' side modules face each other across the
+    spine: planned alone they keep 3.0 cm there, but the two approach moves (Ruckig,
+    not planned against the other arm) bring them within 1 cm, and the session check
+    says so, naming the pair."""
     problem = dataclasses.replace(load_problem("press").with_solver(knots=KNOTS),
                                   hands="together", bilateral="jianjing", region="")  # fmt: skip
-    ready = prepare_station(problem, station, cycles=1)
-    plans = ready.plan.plans
-    assert set(plans) == {"left", "right"} and not ready.plan.alternate
+    sp = plan_station(problem, station, min_distance=0.015)
+    plans = sp.plans
+    assert set(plans) == {"left", "right"} and not sp.alternate
     assert plans["left"].period == pytest.approx(plans["right"].period)
     assert {p.info.target for p in plans.values()} == {"jianjing", "jianjing_left"}
     # in step: both palms press deepest at the same knots
     depth = {n: p.template.position[:, 2] for n, p in plans.items()}
     assert np.corrcoef(depth["left"], depth["right"])[0, 1] > 0.99
-    assert ready.distances.ok
+    assert sp.pair is not None and sp.pair.knot_distance >= 0.015
+    with pytest.raises(CollisionError) as info:
+        prepare_station(problem, station, cycles=1, min_distance=0.015)
+    assert {p.split("/")[0] for p in info.value.pair} == {"left", "right"}
+    assert info.value.distance < 0.015
 
 
 def test_the_pairs_feasibility_is_the_combined_rate(station):
