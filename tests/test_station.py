@@ -18,6 +18,7 @@ from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
 from massage_opt.pipeline import prepare_station, run_station
+from massage_opt.planner import feasibility
 from massage_opt.planner.station import arm_problems, plan_station, station_feasibility
 from massage_opt.problem import load_problem
 from massage_opt.safety import SafetyLimits
@@ -216,10 +217,12 @@ def test_bilateral_press_moves_both_palms_in_step(station):
     assert info.value.distance < 0.015
 
 
-def test_the_pairs_feasibility_is_the_combined_rate(station):
+def test_the_pairs_feasibility_is_the_combined_rate(station, monkeypatch):
     """Both arms in one minimum-period OCP (one shared period, 3 cm apart) from each arm's
     own optimum: the station strikes faster than the expert's 2.79 Hz at the full stroke,
-    and no faster than twice the slower arm alone."""
+    and no faster than twice the slower arm alone. (Each arm from 2 of the 8 cold starts,
+    for the suite's time; test_ocp checks the starts across knot counts.)"""
+    monkeypatch.setattr(feasibility, "START_YAWS", (0.0, 180.0))
     limits = SafetyLimits.from_scene(station.scene)
     found = station_feasibility(load_problem("beat"), station, knots=20,
                                 tool_speed=limits.contact_speed("lumbar"),
