@@ -13,11 +13,13 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from massage_opt.analysis.evaluate import TechniqueEvaluation, evaluate_run
-from massage_opt.errors import InvalidInput, MassageOptError
+from massage_opt.control.correction import CORRECTIONS
+from massage_opt.errors import InvalidInput, MassageOptError, UnknownName
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.collision import MIN_DISTANCE, DistanceCheck, StationGeometry
 from massage_opt.model.robot import Robot, load_robot
@@ -29,6 +31,7 @@ from massage_opt.problem import Problem
 from massage_opt.safety import PlanCheck, SafetyLimits, check_plan
 from massage_opt.sim.log import RunLog
 from massage_opt.sim.run import StationRun, simulate, simulate_station
+from massage_opt.techniques import get_technique
 from massage_opt.timing import Trajectory, min_duration, retime, session
 from massage_opt.timing.align import align_sessions, hold
 
@@ -288,8 +291,93 @@ def run_station(prepared: PreparedStation, **options: Any) -> StationRun:
 
 def run(prepared: Prepared, **options: Any) -> RunLog:
     """Simulate a prepared session (``options`` go to :func:`massage_opt.sim.run.simulate`:
-    faults, watchdog, duration, progress, seed...)."""
+    faults, watchdog, duration, progress, seed, the beat's ``correction``...)."""
     return simulate(prepared.session, prepared.robot, prepared.scene, **options)
+
+
+@dataclass
+class CorrectionRun:
+    """A beat session run with one strike correction, and its evaluation.
+
+    Attributes:
+        correction: The correction's name (a key of
+            :data:`massage_opt.control.correction.CORRECTIONS`).
+        log: The run.
+        evaluation: The run against the expert (Table I cells, the plate channel).
+    """
+
+    correction: str
+    log: RunLog
+    evaluation: TechniqueEvaluation
+
+    @property
+    def strikes(self) -> list[dict[str, float]]:
+        """Each strike the correction learned from: ``t`` [s], ``desired_peak`` and
+        ``measured_peak`` [N], ``error`` = desired - measured [N], ``delta`` after it."""
+        return [{**s, "error": s["desired_peak"] - s["measured_peak"]}
+                for s in self.log.meta.get("beat_strikes", [])]  # fmt: skip
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-serializable figures: the cells, the peak-force error per strike and its
+        statistics [N], the learned delta (its unit), the run's times [s]."""
+        strikes = self.strikes
+        errors = [s["error"] for s in strikes]
+        meta = self.log.meta
+        return {
+            "cells": self.evaluation.expert.to_dict()["cells"],
+            "score": self.evaluation.expert.score,
+            "total": self.evaluation.expert.total,
+            "strikes": strikes,
+            "peak_error": {
+                "mean": sum(errors) / len(errors) if errors else float("nan"),
+                "mean_abs": sum(map(abs, errors)) / len(errors) if errors else float("nan"),
+                "max_abs": max(map(abs, errors), default=float("nan")),
+            },
+            "delta_unit": CORRECTIONS[self.correction].delta_unit,
+            "final_delta": strikes[-1]["delta"] if strikes else 0.0,
+            "safety_events": meta.get("safety_events", 0),
+            "simulated_time": meta.get("simulated_time"),
+            "wall_time": meta.get("wall_time"),
+        }
+
+
+def compare_corrections(
+    prepared: Prepared,
+    names: Iterable[str] = tuple(CORRECTIONS),
+    *,
+    reuse: Mapping[str, RunLog] | None = None,
+    **options: Any,
+) -> dict[str, CorrectionRun]:
+    """Run one prepared beat session with each strike correction and evaluate each run:
+    the same plan, session and seed, only the correction differs.
+
+    Args:
+        prepared: A single-arm beat (:func:`prepare`; one arm of a
+            :class:`PreparedStation` also works, run alone).
+        names: The corrections (keys of :data:`~massage_opt.control.correction.CORRECTIONS`).
+        reuse: Runs already made of this session, by correction name (not simulated again).
+        options: For :func:`run` (watchdog, duration, seed...).
+
+    Raises:
+        UnknownName: A name is not a correction.
+        InvalidInput: The session is not a position-mode (beat) session, or a reused run
+            was made with another correction.
+    """
+    kind = get_technique(prepared.plan.info.technique)
+    if not kind.position_mode:
+        raise InvalidInput("prepared", kind.name, "a beat session (position mode, strikes)")
+    reuse = dict(reuse or {})
+    out: dict[str, CorrectionRun] = {}
+    for name in names:
+        if name not in CORRECTIONS:
+            raise UnknownName("beat correction", name, CORRECTIONS)
+        log = reuse.get(name)
+        if log is not None and log.meta.get("beat_correction") != name:
+            raise InvalidInput(f"reuse[{name!r}]", log.meta.get("beat_correction"),
+                               f"a run made with the {name!r} correction")  # fmt: skip
+        log = log if log is not None else run(prepared, correction=name, **options)
+        out[name] = CorrectionRun(name, log, evaluate_run(log))
+    return out
 
 
 def evaluate(log: RunLog, **options: Any) -> TechniqueEvaluation:
@@ -300,8 +388,10 @@ def evaluate(log: RunLog, **options: Any) -> TechniqueEvaluation:
 __all__ = [
     "MIN_CYCLES",
     "MIN_TECHNIQUE_TIME",
+    "CorrectionRun",
     "Prepared",
     "PreparedStation",
+    "compare_corrections",
     "cycles_needed",
     "evaluate",
     "prepare",

@@ -29,6 +29,9 @@ SOLVERS = ("fatrop", "ipopt")
 TOOL_FRAMES = ("fist", "palm", "thumb", "vibration_head")
 #: How a station of two arms works a technique (:attr:`Problem.hands`).
 HANDS = ("alternate", "one", "together")
+#: The beat's strike corrections (:attr:`Control.correction`); the same names as the
+#: registry ``massage_opt.control.correction.CORRECTIONS``, a stage above this module.
+CORRECTION_NAMES = ("depth", "paper-eq4")
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,21 @@ class Solver:
 
 
 @dataclass(frozen=True)
+class Control:
+    """Controller settings.
+
+    Attributes:
+        correction: The beat's strike-to-strike correction in position mode (paper eq. 4):
+            ``"depth"`` (the project's: an offset along the pressing direction [m]) or
+            ``"paper-eq4"`` (the paper's as printed: a turn of ``cos(wt) + delta`` [deg]
+            about the stroke's x axis in movement 2); see
+            :mod:`massage_opt.control.correction`. Other techniques ignore it.
+    """
+
+    correction: str = "depth"
+
+
+@dataclass(frozen=True)
 class Weights:
     """Cost weights.
 
@@ -162,7 +180,7 @@ class Problem:
         bilateral: The pair of points (by its right-side name) the two arms of a station
             work, one each side; empty: ``target``'s pair. The dual beat strikes farther
             apart than the single arm (its hands pass each other mid-stroke).
-        timing, motion, force, constraints, solver, weights: see their classes.
+        timing, motion, force, constraints, solver, weights, control: see their classes.
         accept_nearest: Plan the nearest feasible motion when the request is infeasible.
         hands: On a station of two arms: ``"alternate"`` (both, half a cycle apart, the
             rate combined: the beat), ``"together"`` (both in step on the ``bilateral``
@@ -182,6 +200,7 @@ class Problem:
     constraints: Constraints = Constraints()
     solver: Solver = Solver()
     weights: Weights = Weights()
+    control: Control = Control()
     region: str = ""
     bilateral: str = ""
     accept_nearest: bool = False
@@ -249,6 +268,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "singularity": (float, 0.0, 1e9, None),
         "yaw": (float, 0.0, 1e9, None),
     },
+    "control": {"correction": (str, None, None, CORRECTION_NAMES)},
 }
 _REQUIRED = {"": ("technique",), "tool": ("frame",), "target": ("name",),
              "timing": ("frequency",), "force": ("peak", "mean")}  # fmt: skip
@@ -322,6 +342,7 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
         constraints=Constraints(**clean["constraints"]),
         solver=Solver(**clean["solver"]),
         weights=Weights(**clean["weights"]),
+        control=Control(**clean["control"]),
         accept_nearest=top.get("accept_nearest", False),
         hands=top.get("hands", ""),
         description=top.get("description", ""),
@@ -338,6 +359,7 @@ def validated(problem: Problem, path: Any = None) -> Problem:
         ("solver.knots", problem.solver.knots, _SCHEMA["solver"]["knots"]),
         ("solver.max_iter", problem.solver.max_iter, _SCHEMA["solver"]["max_iter"]),
         ("solver.tolerance", problem.solver.tolerance, _SCHEMA["solver"]["tolerance"]),
+        ("control.correction", problem.control.correction, _SCHEMA["control"]["correction"]),
     ):
         _check_value(path, key, value, spec)
     if problem.force.mean > problem.force.peak:
@@ -391,12 +413,14 @@ def load_problem(name_or_path: str | os.PathLike[str]) -> Problem:
 
 
 __all__ = [
+    "CORRECTION_NAMES",
     "PROBLEMS_DIR",
     "HANDS",
     "SOLVERS",
     "TECHNIQUES",
     "TOOL_FRAMES",
     "Constraints",
+    "Control",
     "Force",
     "Motion",
     "Problem",

@@ -58,7 +58,9 @@ from massage_opt.model.station import load_station
 from massage_opt.pipeline import (
     MIN_CYCLES,
     MIN_TECHNIQUE_TIME,
+    Prepared,
     PreparedStation,
+    compare_corrections,
     prepare,
     prepare_station,
     run_station,
@@ -433,6 +435,7 @@ def _run(
     safety: dict[str, list[dict[str, Any]]] = {}
     stations: dict[str, dict[str, Any]] = {}
     station_runs: dict[str, StationRun] = {}
+    corrections: dict[str, Any] = {}
     lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
                                "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
     for name in techniques:
@@ -468,6 +471,10 @@ def _run(
         else:
             run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog))
         times["simulate"] = time.perf_counter() - t2
+        if get_technique(name).position_mode:  # the beat: each strike correction, one arm
+            corrections = beat_corrections(next(iter(ready.prepared.values())) if two
+                                           else prepared, None if two else run,
+                                           watchdog=bool(watchdog), say=say)  # fmt: skip
         logs[name] = run
         timings[name] = times
         say(
@@ -501,6 +508,7 @@ def _run(
     table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
     for name, summary in stations.items():
         table += "\n" + station_text(name, summary)
+    table += "\n" + corrections["line"] if corrections else ""
     files["table"] = write_text_atomic(stage / "table.txt", table + "\n")
     tech_report = evaluation.to_dict()
     for name, events in safety.items():
@@ -518,6 +526,7 @@ def _run(
         "safety_events_total": sum(len(v) for v in safety.values()),
         "arms": int(arms),
         "stations": stations,
+        "corrections": corrections,
         "plans": {
             name: {
                 "frequency": float(p.frequency),
@@ -566,6 +575,32 @@ def _run(
         stations=stations,
         station_runs=station_runs,
     )
+
+
+def beat_corrections(
+    prepared: Prepared, main: Any = None, *, watchdog: bool = True,
+    say: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The beat's strike corrections side by side (``report.json`` ``corrections``): one
+    arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:
+    :func:`~massage_opt.pipeline.compare_corrections`), ``main`` (reproduce's own run of that
+    session, single-arm only) reused for its correction. Per correction its Table I cells
+    and the peak-force error of every strike; ``line`` for the table; ``wall_time`` [s]
+    the time this added to the run."""
+    t0 = time.perf_counter()
+    reuse = {main.meta["beat_correction"]: main} if main is not None else None
+    runs = compare_corrections(prepared, reuse=reuse, watchdog=watchdog)
+    out: dict[str, Any] = {name: {**r.summary(), "reused": r.log is main}
+                           for name, r in runs.items()}  # fmt: skip
+    out["wall_time"] = time.perf_counter() - t0
+    out["line"] = "beat strike corrections (one arm, same session): " + "; ".join(
+        f"{name} {e['score']}/{e['total']} cells, peak-force error (desired - measured) "
+        f"mean {e['peak_error']['mean']:+.2f} N, mean |e| {e['peak_error']['mean_abs']:.2f} N "
+        f"over {len(e['strikes'])} strikes" for name, e in out.items() if isinstance(e, dict)
+    ) + f"; {out['wall_time']:.0f} s added"  # fmt: skip
+    if say is not None:
+        say(out["line"])
+    return out
 
 
 def station_summary(ready: PreparedStation, run: StationRun, technique: str) -> dict[str, Any]:

@@ -142,3 +142,39 @@ def test_beat_correction_converges_on_unknown_stiffness():
                     delta = corr.step(t, f_d, f if f_d > 0 else 0.0, return_time=0.05)
                     t += 0.008
         assert abs(corr.strikes[-1].measured_peak - 70.0) < 2.0
+
+
+def _spring_loop(controller, k, periods, delay=1, f_d=30.0, kick=1e-9):
+    """The controller on a linear spring read ``delay`` periods late; the offset's deviation
+    from the equilibrium [m] every period, until a clamp acts (the loop is linear before)."""
+    u0 = f_d / k
+    history = [u0 + kick] * delay  # offsets commanded, newest last
+    controller.reset(offset=u0 + kick)
+    out = []
+    for _ in range(periods):
+        u = controller.step(k * history[-delay], f_d)
+        if controller.state.saturated:
+            break
+        history.append(u)
+        out.append(u - u0)
+    return np.array(out)
+
+
+def test_stability_margin_of_the_discrete_loop():
+    from massage_opt.control.admittance import stability_margin
+
+    m, b, T = 8.0, 800.0, 0.008
+    # sigma = 0, one period late: the explicit damper on a spring, K < (4 m - 2 b T) / T^2
+    assert stability_margin(m, b, 0.0, T) == pytest.approx((4 * m - 2 * b * T) / T**2, rel=1e-6)
+    margins = [stability_margin(delay=d) for d in (1, 2, 3)]  # the defaults
+    assert margins == sorted(margins, reverse=True)  # a later force reading: a lower margin
+    assert margins[0] == pytest.approx(303.0e3, rel=1e-3)
+    assert margins[2] == pytest.approx(58.75e3, rel=1e-3)
+    assert margins[2] > 3 * 15.0e3  # a back is at most about 15 N/mm
+    # the margin is the implementation's: AdaptiveAdmittance.step on a spring just inside
+    # it settles, just outside it grows (until a clamp acts)
+    for delay, k_max in ((1, margins[0]), (3, margins[2])):
+        inside = _spring_loop(AdaptiveAdmittance(), 0.9 * k_max, 1500, delay)
+        outside = _spring_loop(AdaptiveAdmittance(), 1.1 * k_max, 1500, delay)
+        assert len(inside) == 1500 and np.abs(inside[-50:]).max() < 1e-3 * 1e-9
+        assert np.abs(outside[-10:]).max() > 1e3 * 1e-9

@@ -54,6 +54,14 @@ The velocity update is explicit, ``u'(t) = u'(t-1) (1 - b T / m) + ...``: it nee
 ``b T / m < 2`` to be stable and ``< 1`` not to ring at the Nyquist rate (a large damping
 with a small mass alternates sign each period); the constructor rejects ``b T >= 2 m``.
 
+The Routh argument above (and the paper's, Duan et al. 2018) is continuous-time and holds
+for every K. The discrete loop does not: with the contact as a spring ``f_e = K u`` read
+``delay`` periods after the command, the explicit update goes unstable above a largest
+stiffness, :func:`stability_margin` (the spectral radius of the closed loop's one-period
+map, bisected over K). With the defaults: 303 N/mm for a one-period delay, 99 N/mm for
+two, 59 N/mm for three (24 ms, about the simulated loop's sensor hold, period and servo
+lag), against tangent stiffnesses of at most about 15 N/mm for a back.
+
 Practical guards that the paper does not list (each documented where it acts): the
 offset and its rate are clamped (``max_offset``, ``max_speed``), and ``phi`` stops
 integrating while a clamp is active (anti-windup), so a lost contact does not wind the
@@ -220,6 +228,87 @@ class AdaptiveAdmittance:
         return pos
 
 
+def closed_loop_matrix(
+    mass: float, damping: float, sigma: float, period: float, stiffness: float,
+    *, delay: int = 1, average: int = 1,
+) -> np.ndarray:
+    """One period of :meth:`AdaptiveAdmittance.step` (no clamp active) on a contact that is
+    a linear spring: the map ``x(t) = A x(t-1)`` of the deviations from the equilibrium.
+
+    The measured force is ``f_e(t) = K mean(u(t - delay), ..., u(t - delay - average + 1))``
+    (``delay`` [periods] >= 1: the force read in a period comes from a command sent before
+    it; ``average`` [samples]: vibrate's hold loop acts on the force averaged over one
+    vibration period). The state is the offset's last ``delay + average - 1`` values, its
+    rate, and, if ``sigma > 0``, ``phi`` and the previous force error of eq. 2 (with
+    ``sigma = 0`` phi is a constant, not part of the loop).
+    """
+    m, b, T, K = float(mass), float(damping), float(period), float(stiffness)
+    delay, average = int(delay), int(average)
+    if delay < 1 or average < 1:
+        raise InvalidInput("delay, average", (delay, average), "integers >= 1 [periods]")
+    h = delay + average - 1  # offsets kept: u(t-1) ... u(t-h)
+    adaptive = sigma > 0
+    n = h + 1 + (2 if adaptive else 0)
+    iv, ip, ie = h, h + 1, h + 2
+    eye = np.eye(n)
+    force = np.zeros(n)
+    force[delay - 1 : delay - 1 + average] = K / average
+    phi = eye[ip] + float(sigma) / b * eye[ie] if adaptive else np.zeros(n)  # eq. 2
+    acc = (-force - b * eye[iv] - b * phi) / m  # eq. 3, f_d = 0 in deviations
+    vel = eye[iv] + acc * T
+    A = np.zeros((n, n))
+    A[0] = eye[0] + vel * T
+    A[1:h] = eye[: h - 1]
+    A[iv] = vel
+    if adaptive:
+        A[ip], A[ie] = phi, force
+    return A
+
+
+def stability_margin(
+    mass: float = DEFAULT_MASS,
+    damping: float = DEFAULT_DAMPING,
+    sigma: float = DEFAULT_SIGMA,
+    period: float = DEFAULT_PERIOD,
+    *,
+    delay: int = 1,
+    average: int = 1,
+    upper: float = 1e9,
+) -> float:
+    """The largest contact stiffness K [N/m] for which the discrete loop is stable: the
+    spectral radius of :func:`closed_loop_matrix` below 1 for every stiffness in (0, K].
+
+    Swept over K on a geometric grid from 1 N/m to ``upper`` [N/m], then bisected between
+    the last stable and the first unstable value; ``inf`` if none up to ``upper`` is
+    unstable. The continuous-time argument of the module docstring (and the paper's
+    reference) has no such bound.
+    """
+    positive("mass", mass)
+    positive("damping", damping)
+    positive("sigma", sigma, allow_zero=True)
+    positive("period", period)
+
+    def stable(k: float) -> bool:
+        A = closed_loop_matrix(mass, damping, sigma, period, k, delay=delay, average=average)
+        return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+
+    grid = np.geomspace(1.0, float(upper), 200)
+    lo = None
+    for k in grid:
+        if not stable(k):
+            break
+        lo = k
+    else:
+        return math.inf
+    if lo is None:
+        return 0.0
+    hi = float(k)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return float(lo)
+
+
 def characteristic_roots(
     mass: float, damping: float, sigma: float, period: float, stiffness: float
 ) -> np.ndarray:
@@ -236,4 +325,6 @@ __all__ = [
     "AdaptiveAdmittance",
     "AdmittanceState",
     "characteristic_roots",
+    "closed_loop_matrix",
+    "stability_margin",
 ]

@@ -23,11 +23,14 @@ Each period :meth:`MassageController.step`:
    sample's time: the controller knows its own motion);
 3. computes the offset ``x_c`` along the pressing direction: the adaptive admittance
    (:class:`~massage_opt.control.admittance.AdaptiveAdmittance`) wherever the plan asks
-   for a force, or the beat's cycle-to-cycle correction in position mode
-   (:class:`~massage_opt.control.correction.BeatCorrection`, paper eq. 4); vibrate switches
+   for a force, or the beat's strike-to-strike correction in position mode (paper eq. 4:
+   a :class:`~massage_opt.control.correction.StrikeCorrection` from
+   :data:`~massage_opt.control.correction.CORRECTIONS`, a depth along the pressing direction
+   or the paper's turn about the stroke's x axis in movement 2); vibrate switches
    the hand's vibration module on once the force has reached its target and then holds the
    force averaged over one vibration period;
-4. turns the offset into joints by differential IK around the planned configuration
+4. turns the offset (and the beat's turn) into joints by differential IK around the
+   planned configuration
    (:class:`~massage_opt.control.diffik.OffsetIK`) and passes the correction through a
    Ruckig online filter within the headroom the plan leaves under the joint limits;
 5. if a watchdog is given, checks the command before it goes out; on a trip the protective
@@ -46,10 +49,17 @@ import numpy as np
 import pinocchio as pin
 
 from massage_opt.control.admittance import AdaptiveAdmittance
-from massage_opt.control.correction import BeatCorrection, CycleLearning
+from massage_opt.control.correction import (
+    CORRECTIONS,
+    DEFAULT_CORRECTION,
+    CycleLearning,
+    StrikeCorrection,
+    StrokePlan,
+    make_correction,
+)
 from massage_opt.control.diffik import OffsetIK
 from massage_opt.control.stop import ProtectiveStop
-from massage_opt.errors import InvalidInput, SolverFailure
+from massage_opt.errors import InvalidInput, SolverFailure, UnknownName
 from massage_opt.model.body import Scene
 from massage_opt.model.geometry import ToolContact, ToolOnBody
 from massage_opt.model.limits import JointLimits
@@ -101,6 +111,8 @@ class Command:
         f_e: The controller's measured force along the normal [N].
         x_c: Offset along the pressing direction [m] (admittance or beat correction plus
             the learned feed-forward).
+        angle: The beat correction's turn about the stroke's x axis [rad] (paper-eq4;
+            0 otherwise).
         phi: Adaptive term of the admittance [m/s] (0 in position mode).
         phase: The reference's phase, or ``"protective_stop"``.
         normal: Outward surface normal under the planned tool (3,) (world).
@@ -118,6 +130,7 @@ class Command:
     phase: str
     normal: np.ndarray
     events: list[dict[str, Any]] = field(default_factory=list)
+    angle: float = 0.0
 
 
 class MassageController:
@@ -136,6 +149,13 @@ class MassageController:
         learn: Add the cycle-to-cycle learned feed-forward (default on for push: a stroke
             meets the same tissue every cycle).
         vibration_amplitude: Stroke of the vibration head [m].
+        correction: The beat's strike correction (position mode only): a name in
+            :data:`~massage_opt.control.correction.CORRECTIONS` (``"depth"``,
+            ``"paper-eq4"``) or a :class:`StrikeCorrection`; None: the problem file's
+            ``[control] correction``, carried in the session's meta, else ``"depth"``.
+
+    Raises:
+        UnknownName: ``correction`` names no correction (listing them).
     """
 
     def __init__(
@@ -149,6 +169,7 @@ class MassageController:
         watchdog: Watchdog | None = None,
         learn: bool | None = None,
         vibration_amplitude: float = VIBRATION_AMPLITUDE,
+        correction: str | StrikeCorrection | None = None,
     ) -> None:
         if not isinstance(session, Trajectory) or session.info is None:
             raise InvalidInput(
@@ -171,10 +192,21 @@ class MassageController:
         self.admittance.reset()
         a = self.admittance
         self._hold = AdaptiveAdmittance(4.0 * a.mass, 4.0 * a.damping, 0.0, self.period)
-        self.beat = BeatCorrection() if kind and kind.position_mode else None
+        if correction is None:
+            correction = meta.get("control", {}).get("correction", DEFAULT_CORRECTION)
+        if not isinstance(correction, StrikeCorrection) and correction not in CORRECTIONS:
+            raise UnknownName("beat correction", str(correction), CORRECTIONS)
+        self.beat: StrikeCorrection | None = None
+        self._turn_axis = np.zeros(3)  # base frame; the paper-eq4 turn's axis
+        if kind and kind.position_mode:
+            self.beat = (correction if isinstance(correction, StrikeCorrection)
+                         else make_correction(correction))  # fmt: skip
+            stroke, axis = stroke_plan(session, robot, scene, self.tool)
+            self.beat.bind(stroke)
+            self._turn_axis = scene.robot_base.rotation.T @ axis
         self._vibration = bool(kind and kind.vibration)
-        self._return_time = _return_time(session) if self.beat is not None else 0.2
-        self._ik = OffsetIK(robot, self.tool)
+        # a turn pivots at the flange: where the arm's own end effector turns
+        self._ik = OffsetIK(robot, self.tool, pivot=robot.flange_frame)
         self._on_body = ToolOnBody(robot, self.tool, scene)
         tech = np.flatnonzero(session.phase == "technique")
         self._tech_start = int(tech[0]) if tech.size else session.n_samples
@@ -211,6 +243,7 @@ class MassageController:
         self._q_prev = session.q[0].copy()
         self._dq_prev = np.zeros(robot.nq)
         self._x_c = 0.0
+        self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
 
     # ------------------------------------------------------------------ the force channel
@@ -260,7 +293,8 @@ class MassageController:
         active = f_ctrl > 0.0 and (f_d > 0.0 or self._touching)
         ctrl, hold = self.admittance, self._hold
         if self.beat is not None:
-            self._x_c = self.beat.step(t, f_d, f_e, self._return_time)
+            strike = self.beat.command(k, t, f_d, f_e)
+            self._x_c, self._angle = strike.depth, strike.angle
             phi = 0.0
         elif active:
             if self._vibration:
@@ -280,7 +314,8 @@ class MassageController:
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
             x_learn = self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
-        q_send, dq_send = self._joint_command(q_ref, dq_ref, self._x_c + x_learn, normal)
+        q_send, dq_send = self._joint_command(q_ref, dq_ref, self._x_c + x_learn, normal,
+                                              self._angle)  # fmt: skip
         if self.watchdog is not None and self.stop is None:
             region = self._region_now(obs, planned)
             self._screen(SafetyInput(
@@ -324,6 +359,7 @@ class MassageController:
             phase=phase if self.stop is None else "protective_stop",
             normal=normal,
             events=events,
+            angle=self._angle,
         )
 
     def request_stop(self) -> None:
@@ -369,10 +405,13 @@ class MassageController:
         return (True, self._vib_frequency, self.vibration_amplitude)
 
     def _joint_command(
-        self, q_ref: np.ndarray, dq_ref: np.ndarray, offset: float, normal: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The plan plus the offset along the pressing direction, through the filter."""
-        q_cmd = self._ik.solve(q_ref, offset * (self._R_base.T @ (-normal)))
+        self, q_ref: np.ndarray, dq_ref: np.ndarray, offset: float, normal: np.ndarray,
+        angle: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The plan plus the offset along the pressing direction (and the beat's turn
+        [rad] about the stroke's x axis), through the filter."""
+        turn = angle * self._turn_axis if angle != 0.0 else None
+        q_cmd = self._ik.solve(q_ref, offset * (self._R_base.T @ (-normal)), turn)
         correction = q_cmd - q_ref
         # target velocity of the correction: Ruckig then tracks the moving offset instead
         # of stopping at each period's value (a stop at every step is a lag)
@@ -401,8 +440,12 @@ class MassageController:
         a = self.admittance
         out: dict[str, Any] = {
             "mass": a.mass, "damping": a.damping, "sigma": a.sigma, "period": a.period,
-            "mode": "position+eq4" if self.beat else "admittance",
+            "mode": f"position+{self.beat.name}" if self.beat else "admittance",
         }  # fmt: skip
+        if self.beat is not None:
+            out["correction"] = {"name": self.beat.name, "delta_unit": self.beat.delta_unit,
+                                 "lever": self.beat.stroke.lever,
+                                 "cycle": self.beat.stroke.cycle}  # fmt: skip
         return out
 
 
@@ -450,6 +493,58 @@ def _sensor_acceleration(
     return scene.robot_base.rotation @ acc
 
 
+def stroke_plan(
+    session: Trajectory, robot: Robot, scene: Scene, tool: str, threshold: float = 0.5
+) -> tuple[StrokePlan, np.ndarray]:
+    """The planned beat stroke as a strike correction needs it, and the axis (3,) (world,
+    unit) of the paper-eq4 turn.
+
+    Movement 2 is, in each no-contact gap of the technique phase (desired force at most
+    ``threshold`` [N]), the samples after the planned tool's highest point: the return
+    from the top of the lift to the body. The lever is the flange-to-tool distance at the
+    strike (the sample of the largest desired force). The axis is the scene's body axis
+    (the stroke's x axis), in the sense that turns the tool into the body there: its sign
+    is that of ``(x × r) · (-n)``, ``r`` the flange-to-tool vector, ``n`` the outward
+    surface normal under the tool.
+    """
+    model, data = robot.model, robot.model.createData()
+    fid, pid = model.getFrameId(tool), model.getFrameId(robot.flange_frame)
+    base = scene.robot_base
+    height = np.empty(session.n_samples)
+    for k in range(session.n_samples):
+        pin.framesForwardKinematics(model, data, session.q[k])
+        height[k] = (base * data.oMf[fid]).translation[2]
+    gap = (session.phase == "technique") & (session.f_d <= threshold)
+    movement2 = np.zeros(session.n_samples, dtype=bool)
+    k = 0
+    while k < session.n_samples:
+        if not gap[k]:
+            k += 1
+            continue
+        end = k
+        while end < session.n_samples and gap[end]:
+            end += 1
+        top = k + int(np.argmax(height[k:end]))
+        movement2[top + 1 : end] = True
+        k = end
+    strike = int(np.argmax(session.f_d))
+    pin.framesForwardKinematics(model, data, session.q[strike])
+    r = base.rotation @ (data.oMf[fid].translation - data.oMf[pid].translation)
+    normal = ToolOnBody(robot, tool, scene).contact(session.q[strike]).normal
+    axis = np.asarray(scene.body_axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    sense = 1.0 if np.cross(axis, r) @ (-normal) >= 0.0 else -1.0
+    timing = session.meta.get("session", {})
+    info = session.info
+    cycle = float(timing.get("cycle_duration") or 0.0) or (
+        1.0 / info.technique_frequency if info is not None and info.technique_frequency
+        else session.duration
+    )  # fmt: skip
+    stroke = StrokePlan(cycle=cycle, return_time=_return_time(session), movement2=movement2,
+                        lever=float(np.linalg.norm(r)))  # fmt: skip
+    return stroke, sense * axis
+
+
 def _return_time(traj: Trajectory) -> float:
     """Mean duration [s] of the no-contact gaps between strikes (the return stroke)."""
     contact = traj.f_d > 0.5
@@ -473,4 +568,5 @@ __all__ = [
     "MassageController",
     "Observation",
     "correction_limits",
+    "stroke_plan",
 ]

@@ -9,7 +9,10 @@ correction, so the correction converges over a few periods while the offset chan
     dq = J^T (J J^T + lambda^2 I)^-1 e,   q <- q + dq
 
 with ``J`` the tool frame's LOCAL_WORLD_ALIGNED Jacobian (``frame_jacobian``) and ``q``
-the planned configuration plus the joint correction. The orientation of the plan is kept.
+the planned configuration plus the joint correction. The orientation of the plan is kept,
+unless the step is also given a turn (``rotation_base``, a rotation vector): the target is
+then the planned pose turned rigidly about the ``pivot`` frame's origin (the beat's
+paper-eq4 correction turns the hand about the flange).
 Called repeatedly with the same ``q_ref`` and offset, the steps iterate the damped least
 squares to convergence: the protective stop's retract pose
 (:func:`massage_opt.control.stop.retract_configuration`) is computed that way.
@@ -35,6 +38,8 @@ class OffsetIK:
         max_correction: Largest |joint correction| per joint [rad] (None: no bound).
         within_limits: Keep ``q_ref + correction`` inside the robot's joint range
             (``robot.limits``), clipping after each step.
+        pivot: Frame whose origin a turn (:meth:`solve`'s ``rotation_base``) pivots about
+            (None: the tool frame itself).
 
     Attributes:
         correction: Joint correction of the last step [rad] (the next step's warm start).
@@ -51,10 +56,12 @@ class OffsetIK:
         damping: float = 1e-3,
         max_correction: float | None = 0.5,
         within_limits: bool = False,
+        pivot: str | None = None,
     ):
         self.robot = robot
         self.frame = frame
         self._fid = frame_id(robot, frame)
+        self._pivot = self._fid if pivot is None else frame_id(robot, pivot)
         self.damping = positive("damping", damping)
         self.max_correction = (
             None if max_correction is None else positive("max_correction", max_correction)
@@ -70,14 +77,20 @@ class OffsetIK:
         """Forget the warm start."""
         self.correction[:] = 0.0
 
-    def solve(self, q_ref, offset_base) -> np.ndarray:
+    def solve(self, q_ref, offset_base, rotation_base=None) -> np.ndarray:
         """Joint positions [rad] placing the frame at its pose at ``q_ref`` moved by
-        ``offset_base`` (3,) [m] (in the base frame)."""
+        ``offset_base`` (3,) [m] (in the base frame) and, if given, turned by the rotation
+        vector ``rotation_base`` (3,) [rad] (base frame) about the pivot's origin."""
         model, data, fid = self.robot.model, self._data, self._fid
         q_ref = finite_array("q_ref", q_ref, (model.nq,))
         offset = finite_array("offset_base", offset_base, (3,))
         pin.framesForwardKinematics(model, data, q_ref)
         target = pin.SE3(data.oMf[fid])
+        if rotation_base is not None:
+            turn = pin.exp3(finite_array("rotation_base", rotation_base, (3,)))
+            pivot = data.oMf[self._pivot].translation
+            target.rotation = turn @ target.rotation
+            target.translation = pivot + turn @ (target.translation - pivot)
         target.translation = target.translation + offset
         q = q_ref + self.correction
         pin.framesForwardKinematics(model, data, q)

@@ -118,8 +118,9 @@ class Plan:
         joint_names: Arm joint names.
         build_time: OCP build [s].
         total_time: Everything, a feasibility search included [s].
-        meta: Diagnostics only: the feasibility OCPs' figures, the template slack and
-            tolerances, the problem file.
+        meta: Diagnostics: the feasibility OCPs' figures, the template slack and
+            tolerances, the problem file; and ``control``, the problem's controller
+            settings (``{"correction": ...}``), which the session carries to the controller.
     """
 
     info: PlanInfo
@@ -271,7 +272,9 @@ def plan(
     ocp = build_ocp(problem, robot, scene, profile, knots=knots, solver=solver, **speed)
     sol = solve_ocp(ocp, warm_start=warm_start)
     requested = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
-    meta: dict[str, Any] = {"problem_file": problem.source}
+    # the controller's settings travel with the plan to the session it runs
+    meta: dict[str, Any] = {"problem_file": problem.source,
+                            "control": {"correction": problem.control.correction}}
     accepted = False
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing

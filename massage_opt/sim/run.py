@@ -36,6 +36,7 @@ from massage_opt.control.controller import (
     MassageController,
     Observation,
 )
+from massage_opt.control.correction import StrikeCorrection
 from massage_opt.errors import InvalidInput
 from massage_opt.model.body import Scene
 from massage_opt.model.robot import Robot
@@ -96,6 +97,7 @@ def simulate(
     vibration_amplitude: float = VIBRATION_AMPLITUDE,
     patch_size: float | None = None,
     learn: bool | None = None,
+    correction: str | StrikeCorrection | None = None,
 ) -> RunLog:
     """Execute a session trajectory in PyBullet under the massage controller; record it.
 
@@ -118,6 +120,10 @@ def simulate(
         vibration_amplitude: Stroke of the vibration head [m] (<= 2 mm).
         patch_size: Tissue grid spacing [m] (default: 3 cm for strokes, 4 cm otherwise).
         learn: Cycle-to-cycle learned feed-forward (default on for push).
+        correction: The beat's strike correction, ``"depth"`` or ``"paper-eq4"``
+            (:data:`massage_opt.control.correction.CORRECTIONS`) or a
+            :class:`~massage_opt.control.correction.StrikeCorrection`; None: the problem
+            file's ``[control] correction`` (the session's meta), else ``"depth"``.
 
     Returns:
         A :class:`RunLog`.
@@ -156,7 +162,7 @@ def simulate(
         world.command(session.q[0])
         world.tare()
         loop = _ArmLoop(world.arms[0], session, robot, scene, watchdog or None, world.t,
-                        controller=controller, learn=learn,
+                        controller=controller, learn=learn, correction=correction,
                         vibration_amplitude=vibration_amplitude)  # fmt: skip
         wall = _run_loop(world, [loop], [], faults, t_end, progress, own_contact=False)
     finally:
@@ -240,6 +246,7 @@ class _ArmLoop:
         }
         if ctrl.beat is not None:
             meta["beat_strikes"] = [s.__dict__ for s in ctrl.beat.strikes]
+            meta["beat_correction"] = ctrl.beat.name
         if ctrl.learner is not None:
             meta["learning"] = {"cycles": ctrl.learner.cycles, "cycle_rms": ctrl.learner.history}
         arr = {k: np.asarray(v) for k, v in rows.items() if k != "phase"}
