@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from massage_opt.analysis.plots import plot_recordings
 from massage_opt.analysis.recording import save_recording
+from massage_opt.analysis.reference import EXPERT
 from massage_opt.cli import main
 from massage_opt.planner.plan import PlanInfo
 from massage_opt.sim.log import RunLog
@@ -41,6 +43,44 @@ def test_plot(press_csv, tmp_path, capsys):
     out = tmp_path / "plots" / "press.png"
     assert main(["analyze", str(press_csv), "--plot", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The figures ``analyze --plot`` draws (the real plot, also written)."""
+    from massage_opt.cli import analyze
+
+    drawn = []
+
+    def keep(*args, **kwargs):
+        drawn.append(plot_recordings(*args, **kwargs))
+        return drawn[-1]
+
+    monkeypatch.setattr(analyze, "plot_recordings", keep)
+    return drawn
+
+
+def labels(fig):
+    """Every artist label of the figure's axes and of its legends."""
+    # (an Axis's get_label is its label Text: only the artists' names count)
+    found = {a.get_label() for ax in fig.axes for a in ax.get_children()}
+    found = {label for label in found if isinstance(label, str)}
+    return found | {t.get_text() for legend in fig.legends for t in legend.get_texts()}
+
+
+def test_plot_with_technique_draws_the_expert_reference(tmp_path, capsys, figures):
+    path = tmp_path / "mine.csv"  # a hand-written file: no technique in it
+    t = np.arange(0, 8, 0.01)
+    rows = "".join(f"{a:.2f},{20 + 3 * np.sin(2 * np.pi * 7.5 * a):.3f}\n" for a in t)
+    path.write_text("time,force\n" + rows)
+    out = tmp_path / "mine.png"
+    assert main(["analyze", str(path), "--technique", "vibrate", "--plot", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    found = labels(figures[-1])
+    assert {"expert Table I: min..max", "expert Table I: mean", "expert Table I 7.49 Hz"} <= found
+    assert any(label.startswith("fundamental 7.5") for label in found)
+    assert main(["analyze", str(path), "--plot", str(out)]) == 0  # no technique: no reference
+    assert not any(label.startswith("expert") for label in labels(figures[-1]))
 
 
 def test_hand_written_file(tmp_path, capsys):
@@ -161,10 +201,42 @@ def test_run_log_of_unknown_technique_and_safety_events(tmp_path, capsys):
     assert "vs expert" not in out  # no Table I row of "run"
 
 
-def test_run_log_plot(run_csv, tmp_path, capsys):
+def test_run_log_plot(run_csv, tmp_path, capsys, figures):
     out = tmp_path / "run.png"
     assert main(["analyze", str(run_csv), "--channel", "wrist", "--plot", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    ax = figures[-1].axes[0]
+    assert ax.get_title() == "press (synthetic): force (window: phase 'technique')"
+    by_label = {a.get_label(): a for a in ax.get_children()}
+    log = press_run_log()
+    np.testing.assert_allclose(
+        by_label["desired f_d"].get_ydata(), log.f_d[log.mask("technique")], atol=1e-4
+    )
+    assert "force (wrist)" in by_label
+    assert by_label["expert Table I: mean"].get_ydata()[0] == pytest.approx(EXPERT["press"].mean)
+
+
+def test_run_log_plot_draws_the_row_compared_with(run_csv, tmp_path, capsys, figures):
+    out = tmp_path / "run.png"
+    assert main(["analyze", str(run_csv), "--technique", "push", "--plot", str(out)]) == 0
+    fig = figures[-1]
+    band = next(a for a in fig.axes[0].get_children() if a.get_label().endswith("min..max"))
+    assert band.get_y() + band.get_height() == pytest.approx(EXPERT["push"].max)
+    assert any(ln.get_label() == "expert Table I 0.36 Hz" for ax in fig.axes for ln in ax.lines)
+
+
+def test_plot_to_an_unwritable_place_or_with_an_unknown_technique_exits_2(
+    press_csv, tmp_path, capsys
+):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    out = blocker / "press.png"
+    assert main(["analyze", str(press_csv), "--technique", "press", "--plot", str(out)]) == 2
+    assert f"cannot write {out}" in capsys.readouterr().err
+    fresh = tmp_path / "press.png"
+    assert main(["analyze", str(press_csv), "--technique", "knead", "--plot", str(fresh)]) == 2
+    assert "unknown technique 'knead'" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["a_file"]
 
 
 def test_channel_of_a_recording_or_unknown_exits_2(press_csv, run_csv, capsys):

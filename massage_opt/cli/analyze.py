@@ -16,11 +16,13 @@ import json
 import sys
 import warnings
 
+import numpy as np
+
 from massage_opt._csv import sniff_file
 from massage_opt._io import check_output
 from massage_opt.analysis.compare import compare
 from massage_opt.analysis.features import FEATURE_NAMES, FEATURE_UNITS, FeatureWarning
-from massage_opt.analysis.plots import plot_recordings, plot_suffixes
+from massage_opt.analysis.plots import ForceTrace, plot_recordings, plot_suffixes
 from massage_opt.analysis.recording import Recording, load_recording
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.cli import add_command
@@ -48,7 +50,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="force channel of a run log: the force plate (default), the wrist F/T sensor or "
         "the true tissue force",
     )
-    parser.add_argument("--plot", metavar="OUT.png", help="write force curve + spectrum")
+    parser.add_argument(
+        "--plot",
+        metavar="OUT.png",
+        help="write the force curve (with a run log's desired force f_d and, with a technique, "
+        "the expert's Table I max..min band and mean) and the spectrum (its fundamental and "
+        "the expert's frequency)",
+    )
     parser.set_defaults(func=handler)
 
 
@@ -80,7 +88,7 @@ def handler(args: argparse.Namespace) -> int:
     if args.plot:
         label = technique or rec.technique or "recording"
         plot_recordings(
-            {label: rec},
+            {label: _trace(rec, log, technique)},
             args.plot,
             reference=EXPERT if technique else None,
             title=f"{args.recording}",
@@ -125,6 +133,36 @@ def handler(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"plot written to {args.plot}")
     return 0
+
+
+def _trace(rec: Recording, log: RunLog | None, technique: str | None) -> ForceTrace:
+    """What the plot draws: the record analysed (its features are those of the whole record,
+    so no window is shaded and the spectrum is that of the table), of a run log also its
+    desired force, and the expert row of ``technique`` (the one compared with, which may
+    not be the record's own).
+
+    Parameters
+    ----------
+    rec : Recording
+        The record analysed (of a run log: its technique phase).
+    log : RunLog or None
+        The run log it comes from, if any.
+    technique : str or None
+        The Table I row compared with.
+
+    Returns
+    -------
+    ForceTrace
+        The trace for :func:`~massage_opt.analysis.plots.plot_recordings`.
+    """
+    if log is None:
+        return ForceTrace(rec, technique=technique)
+    # the rows RunLog.to_recording took: the technique phase, else every row
+    rows = log.mask("technique")
+    if not rows.any():
+        rows = np.ones(len(log.t), dtype=bool)
+    return ForceTrace(rec, f_d=log.f_d[rows], window_name=rec.meta.get("window", ""),
+                      technique=technique)  # fmt: skip
 
 
 def _kind(rec: Recording, log: RunLog | None) -> str:
