@@ -42,6 +42,9 @@ from massage_opt.errors import FileFormatError, MassageOptError
 README = Path(__file__).resolve().parent.parent / "README.md"
 TECHNIQUES = ("beat", "press", "push", "vibrate")
 TRACKED = ("press", "push", "vibrate")
+#: The evaluation windows and force sources of report.json's scores, as the README names them.
+WINDOW_LABELS = {"whole": "whole technique phase", "settled": "settled window"}
+SOURCE_LABELS = {"f_d": "desired force f_d", "plate": "plate", "wrist": "wrist FT 300-S"}
 # block name -> whether --check compares it (timing figures vary by machine: never checked)
 BLOCKS = {"reproduce": True, "reproduce-timing": False}
 GENERATED = (
@@ -138,17 +141,30 @@ def _wrist_bound(techniques: Mapping[str, Any]) -> float:
 def render_figures(report: Mapping[str, Any]) -> str:
     """The checked block: cells per technique, force tracking, plans, safety events."""
     techs = report["techniques"]
-    ours = " / ".join(str(techs[n]["expert"]["score"]) for n in TECHNIQUES)
-    paper = " / ".join(str(techs[n]["paper_robot"]["score"]) for n in TECHNIQUES)
     total = report["total"]
     lines = [
         GENERATED,
         *_para(f"A full run of `massage-opt reproduce`; {_plan_note(report)}:"),
         "",
-        "| cells within tolerance of Table I | ours | paper's robot |",
-        "|---|---|---|",
-        f"| {' / '.join(TECHNIQUES)} | {ours} | {paper} |",
-        f"| total | **{report['score']} / {total}** | {report['paper_score']} / {total} |",
+        f"| cells within tolerance of Table I | {' | '.join(TECHNIQUES)} | total |",
+        "|---|" + "---|" * (len(TECHNIQUES) + 1),
+    ]
+    for window, label in WINDOW_LABELS.items():
+        for source in SOURCE_LABELS:
+            cells = [techs[n]["scores"][window].get(source, {}).get("score", 0)
+                     for n in TECHNIQUES]  # fmt: skip
+            lines.append(f"| {SOURCE_LABELS[source]}, {label} | "
+                         + " | ".join(map(str, cells)) + f" | {sum(cells)} / {total} |")
+    paper = [techs[n]["paper_robot"]["score"] for n in TECHNIQUES]
+    lines += [
+        "| the paper's robot (its Table II) | " + " | ".join(map(str, paper))
+        + f" | {report['paper_score']} / {total} |",
+        "",
+        *_para(
+            f"Headline fidelity (the lower of plate and wrist on the whole technique phase): "
+            f"**{report['score']} / {total}**, against the paper's robot's "
+            f"{report['paper_score']} / {total} under the same rule."
+        ),
         "",
         *_para(
             "Force tracking (plate under the tissue vs f_d; the wrist channel's RMS is within "

@@ -31,9 +31,11 @@ from massage_opt.problem import Problem
 from massage_opt.safety import PlanCheck, SafetyLimits, check_plan
 from massage_opt.sim.log import RunLog
 from massage_opt.sim.run import StationRun, simulate, simulate_station
-from massage_opt.techniques import get_technique
+from massage_opt.techniques import TECHNIQUE_REGISTRY, get_technique
 from massage_opt.timing import Trajectory, min_duration, retime, session
-from massage_opt.timing.align import align_sessions, hold
+from massage_opt.timing.align import align_sessions
+from massage_opt.timing.session import CONTACT_DWELL
+from massage_opt.timing.trajectory import hold
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +125,13 @@ def session_of(
         raise InvalidInput("source", type(source).__name__, "a Plan or a Trajectory")
     n = cycles_needed(cycle.duration, cycles, min_time, min_cycles)
     start = robot.q_home if home is None else home
-    return session(start, cycle, n, robot.limits, robot=robot, scene=scene)
+    kind = TECHNIQUE_REGISTRY.get(cycle.info.technique if cycle.info is not None else "")
+    # a technique that holds a point settles its contact before it starts; not the beat
+    # (position mode: its force is the strike's) nor a stroke (its landing is part of its
+    # profile: the push lands and sinks at the start of each stroke)
+    rests = kind is not None and not kind.position_mode and not kind.stroke
+    dwell = CONTACT_DWELL if rests else 0.0
+    return session(start, cycle, n, robot.limits, robot=robot, scene=scene, dwell=dwell)
 
 
 def prepare(

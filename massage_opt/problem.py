@@ -67,16 +67,12 @@ class Motion:
             along the body [m]; press, vibrate: unused (0).
         shift: beat: translation along the body during movement 1 [m].
         rotation: beat: rotation about the body (X) axis during movement 1 [deg].
-        hover: vibrate: height above the skin the approach starts from [m].
-        hold_fraction: vibrate: fraction of the cycle spent holding the contact [-].
         harmonics: press, push: harmonics of the cycle kept in the nominal indentation [-].
     """
 
     amplitude: float = 0.0
     shift: float = 0.0
     rotation: float = 0.0
-    hover: float = 0.03
-    hold_fraction: float = 0.5
     harmonics: int = 6
 
 
@@ -85,12 +81,17 @@ class Force:
     """Force targets (expert Table I by default).
 
     Attributes:
-        peak: Peak desired contact force [N]; the fitted profile is scaled to it.
         mean: Mean desired contact force [N] (reported, and vibrate's hold force).
+        peak: Peak desired contact force [N]; the profile is scaled to it. None: the
+            profile's own forces, as fitted to Table I.
+        profile: The technique's desired-force shape: ``""`` its default (fitted to
+            Table I) or a named alternative, e.g. the press's ``"paper-eq5"``
+            (:attr:`massage_opt.techniques.Technique.variants`).
     """
 
-    peak: float
     mean: float
+    peak: float | None = None
+    profile: str = ""
 
 
 @dataclass(frozen=True)
@@ -241,11 +242,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "amplitude": (float, 0.0, 0.30, None),
         "shift": (float, -0.10, 0.10, None),
         "rotation": (float, -45.0, 45.0, None),
-        "hover": (float, 0.0, 0.10, None),
-        "hold_fraction": (float, 0.0, 0.9, None),
         "harmonics": (int, 1, 50, None),
     },
-    "force": {"peak": (float, 0.0, 210.0, None), "mean": (float, 0.0, 210.0, None)},
+    "force": {"peak": (float, 0.0, 210.0, None), "mean": (float, 0.0, 210.0, None),
+              "profile": (str, None, None, None)},
     "constraints": {
         "cone": (float, 1.0, 60.0, None),
         "position_tolerance": (float, 1e-4, 0.05, None),
@@ -271,7 +271,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     "control": {"correction": (str, None, None, CORRECTION_NAMES)},
 }
 _REQUIRED = {"": ("technique",), "tool": ("frame",), "target": ("name",),
-             "timing": ("frequency",), "force": ("peak", "mean")}  # fmt: skip
+             "timing": ("frequency",), "force": ("mean",)}  # fmt: skip
 _TOP_KEYS = ("name", "technique", "description", "accept_nearest", "hands")
 
 
@@ -362,11 +362,16 @@ def validated(problem: Problem, path: Any = None) -> Problem:
         ("control.correction", problem.control.correction, _SCHEMA["control"]["correction"]),
     ):
         _check_value(path, key, value, spec)
-    if problem.force.mean > problem.force.peak:
+    if problem.force.peak is not None and problem.force.mean > problem.force.peak:
         raise ProblemError(
             path, "force.mean", f"{problem.force.mean} exceeds force.peak", "mean <= peak"
         )
     kind = get_technique(problem.technique)
+    if problem.force.profile and problem.force.profile not in kind.profiles:
+        raise ProblemError(
+            path, "force.profile", f"unknown profile {problem.force.profile!r}",
+            f"one of {', '.join(repr(v) for v in kind.profiles)} for the {kind.name}",
+        )  # fmt: skip
     if kind.stroke and problem.motion.amplitude <= 0:
         raise ProblemError(
             path, "motion.amplitude", f"must be > 0 for {problem.technique}", "(0, 0.3] m"

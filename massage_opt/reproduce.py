@@ -43,12 +43,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from massage_opt._io import jsonable, write_text_atomic
 from massage_opt.analysis.evaluate import evaluate, hands_summary, window_mask
-from massage_opt.analysis.plots import plot_hands, plot_recordings
-from massage_opt.analysis.recording import Recording
+from massage_opt.analysis.plots import plot_hands, plot_recordings, run_trace
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.errors import FileFormatError, InvalidInput, MassageOptError, UnknownTechnique
 from massage_opt.model.body import default_scene
@@ -321,30 +318,22 @@ def prepare_folder(out: str | os.PathLike[str]) -> OutputFolder:
 
 
 def _plot(logs: dict[str, Any], evaluation: Any, out: Path) -> dict[str, Path]:
-    """Fig. 7 layout with the TECHNIQUES engineer's plot helper (plate channel, window)."""
-    recs = {}
-    for name, run in logs.items():
-        mask, _ = window_mask(run, name)
-        # a contact-only window is concatenated, so lay it on a uniform grid
-        t = run.t[mask][0] + run.period * np.arange(int(mask.sum()))
-        recs[name] = Recording(
-            t,
-            run.plate_force[mask],
-            synthetic=True,
-            source="PyBullet simulation (force plate)",
-            technique=name,
-        )
+    """Fig. 7 layout (``fig7.png``) and one figure per technique (``<name>_force.png``) of
+    the plate channel: each technique phase against real time with its ``f_d``, the expert's
+    Table I band and the evaluation window shaded (its gaps left unshaded, never spliced),
+    the spectrum of that window (:func:`~massage_opt.analysis.plots.run_trace`)."""
+    traces = {name: run_trace(run, name) for name, run in logs.items()}
     files = {"fig7": out / "fig7.png"}
     plot_recordings(
-        recs,
+        traces,
         files["fig7"],
         reference=EXPERT,
         title="Simulated robot massage: force (plate) and spectrum",
     )
-    for name, rec in recs.items():
+    for name, trace in traces.items():
         path = out / f"{name}_force.png"
         plot_recordings(
-            {name: rec},
+            {name: trace},
             path,
             reference=EXPERT,
             title=f"Simulated {name}: force (plate) and spectrum",

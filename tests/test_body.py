@@ -127,3 +127,34 @@ def test_depth_for_force_inverts_force(k, n, fraction):
     depth = tissue.depth_for_force(f)
     assert 0.0 <= depth <= tissue.thickness + 1e-12
     assert tissue.force(depth) == pytest.approx(f, rel=1e-9, abs=1e-9)
+
+
+# -- the tool's footprint on a curved body --------------------------------------------------
+def test_a_flat_palm_meets_the_lumbar_hollow_before_its_centre(scene):
+    """The sag of the palm's face: about 5 mm in the lumbar hollow (BL23), under 2 mm on
+    the flatter BL26, never negative, none for a point tool, and more for a wider face."""
+    from massage_opt.model import footprint
+
+    xs, ys = np.array([0.40, 0.53, 0.66]), np.array([0.05, 0.05, 0.12])
+    sag = footprint.sag(scene, "palm", xs, ys)
+    assert 4e-3 < sag[0] < 7e-3 and sag[1] < 2e-3 and np.all(sag >= 0.0)
+    assert np.all(footprint.sag(scene, "fist", xs, ys) == 0.0)
+    # brute force: the highest skin point over the face, above the tangent plane
+    n = scene.surface_normal(0.40, 0.05)
+    p0 = np.array([0.40, 0.05, scene.surface_height(0.40, 0.05)])
+    g = np.linspace(-0.0475, 0.0475, 81)
+    u, v = np.meshgrid(g, g)
+    disc = u**2 + v**2 <= 0.0475**2
+    e1 = np.cross(n, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    pts = p0 + u[disc, None] * e1 + v[disc, None] * e2
+    rise = (scene.surface_height(pts[:, 0], pts[:, 1]) - pts[:, 2]) * n[2]
+    assert sag[0] == pytest.approx(rise.max(), abs=2e-4)
+    wider = dict(footprint.FOOTPRINT_RADIUS, palm=0.06)
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(footprint, "FOOTPRINT_RADIUS", wider)
+    try:
+        assert footprint.sag(scene, "palm", 0.40, 0.05) > sag[0]
+    finally:
+        monkey.undo()

@@ -27,7 +27,9 @@ def test_table_and_comparison(press_csv, capsys):
     assert main(["analyze", str(press_csv), "--technique", "press"]) == 0
     out = capsys.readouterr().out
     assert "SYNTHETIC" in out and "kurtosis [-]" in out
-    assert "press vs expert (Table I)" in out and "score: 5/7" in out
+    # 6/7: the press fit keeps 0.24 N above the min's tolerance, less than 0.1 N noise's
+    # extremes over 70 s (the README's Profiles)
+    assert "press vs expert (Table I)" in out and "score: 6/7" in out
 
 
 def test_json(press_csv, capsys):
@@ -35,7 +37,7 @@ def test_json(press_csv, capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["synthetic"] is True
     assert data["features"]["frequency"] == pytest.approx(0.14, rel=0.02)
-    assert data["comparison"]["score"] == 5 and data["comparison"]["total"] == 7
+    assert data["comparison"]["score"] == 6 and data["comparison"]["total"] == 7
     assert data["units"]["kurtosis"] == "-"
 
 

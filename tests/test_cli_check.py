@@ -102,7 +102,9 @@ def test_every_planned_trajectory_passes_check(technique, tmp_path, capsys):
     assert main(["check", str(out)]) == 0
     assert "OK" in capsys.readouterr().out
     traj = load_trajectory(out)
-    assert [p for p, _, _ in traj.phases()] == ["approach", "technique", "retract"]
+    # a technique that holds a point rests on the body before it (phase "contact")
+    rest = ["contact"] if technique in ("press", "vibrate") else []
+    assert [p for p, _, _ in traj.phases()] == ["approach", *rest, "technique", "retract"]
     safety = traj.meta["safety"]
     assert safety["peak_speed_near_body"] > 0.0 and safety["speed_margin"] >= 0.0
     assert traj.meta["session"]["near_body"]["ok"]

@@ -46,13 +46,18 @@ def test_tracking_error_of_a_known_offset():
     assert track.max > 19.0  # the whole contact sees the transient
     assert track.rms_settled == pytest.approx(np.hypot(0.5, 0.1), rel=0.1)  # after 1 s
     assert track.max_settled < 1.0
-    assert res.window == "contact"
+    assert res.windows["settled"].description.startswith("planned contact")
 
 
 def test_window_starts_after_settling_and_upstream_reasons():
     f_d = press_like()
     res = evaluate_run(synthetic_log("press", f_d, f_d.copy()))
-    assert res.features["plate"].n == pytest.approx(f_d.size - SETTLE_TIME / 0.008, abs=2)
+    assert res.features["settled"]["plate"].n == pytest.approx(
+        f_d.size - SETTLE_TIME / 0.008, abs=2
+    )
+    # the whole window: every sample from the first to the last planned contact
+    assert res.features["whole"]["plate"].n == f_d.size
+    assert res.windows["whole"].start == pytest.approx(0.5, abs=0.008)
     # the profile's mean is 25 N, the expert's 15.64 N: the cause is upstream
     assert not res.expert.cell("press", "mean").passed
     assert res.reasons["mean"].startswith("upstream")
@@ -72,9 +77,38 @@ def test_vibrate_window_is_the_vibration():
     plate = 20.0 + 3.0 * np.sin(2 * np.pi * 7.49 * t)
     vib = t > 2.0
     res = evaluate_run(synthetic_log("vibrate", f_d, plate, vibration=vib))
-    assert res.window == "vibration on"
-    assert res.features["plate"].frequency == pytest.approx(7.49, rel=0.02)
+    assert res.windows["settled"].description.startswith("the vibration module on")
+    assert res.features["settled"]["plate"].frequency == pytest.approx(7.49, rel=0.02)
     assert "plate_mean" in res.tracking
+
+
+def test_windows_are_scored_per_segment_not_spliced():
+    """Bursts of vibration with gaps: each burst is a segment of its own, so the frequency
+    is the vibration's, not shifted by the seams a splice would make."""
+    t = np.arange(6000) * 0.008
+    f_d = np.full(t.size, 20.0)
+    plate = 20.0 + 3.0 * np.sin(2 * np.pi * 7.49 * t)
+    vib = (t % 5.0) < 4.0
+    res = evaluate_run(synthetic_log("vibrate", f_d, plate, vibration=vib))
+    settled = res.windows["settled"]
+    assert settled.segments >= 8
+    assert res.features["settled"]["plate"].frequency == pytest.approx(7.49, abs=0.01)
+
+
+def test_headline_is_the_lower_channel_on_the_whole_phase():
+    """The wrist under-reads by 10 N: the plate passes the mean, the wrist does not, and
+    the headline is the wrist's; f_d is scored beside both."""
+    f_d = press_like()
+    log = synthetic_log("press", f_d, f_d.copy())
+    log.wrist_force[:] = np.maximum(log.plate_force - 10.0, 0.0)
+    res = evaluate_run(log)
+    assert res.channel == "wrist"
+    assert res.expert is res.scores["whole"]["wrist"]
+    assert res.score("plate") > res.score("wrist")
+    assert res.score("f_d") == res.score("plate")
+    ev = evaluate({"press": log})
+    assert ev.score == ev.total_of("wrist") < ev.total_of("plate")
+    assert evaluate_run(log, channel="plate").channel == "plate"
 
 
 def test_evaluate_scores_and_table():
@@ -83,8 +117,12 @@ def test_evaluate_scores_and_table():
     assert ev.total == 7 and 0 <= ev.score <= 7
     assert ev.paper_score == 4  # Table II press against Table I under the default rule
     text = ev.table()
-    assert "paper robot" in text and "tracking" in text
-    assert ev.to_dict()["techniques"]["press"]["expert"]["score"] == ev.score
+    assert "paper robot" in text and "tracking" in text and "window whole" in text
+    report = ev.to_dict()
+    assert report["techniques"]["press"]["expert"]["score"] == ev.score
+    assert set(report["scores"]) == {"whole", "settled"}
+    assert set(report["scores"]["whole"]) == {"f_d", "plate", "wrist"}
+    assert report["techniques"]["press"]["windows"]["whole"]["samples"] == f_d.size
 
 
 def test_bad_input():
@@ -168,10 +206,11 @@ def test_loaded_run_log_evaluates_like_the_original(tmp_path):
     back = load_run_log(log.to_csv(tmp_path / "press_run.csv"))
     assert back.meta == {"synthetic": True} and back.info == log.info  # simulated: synthetic
     a, b = evaluate_run(log), evaluate_run(back)
-    assert a.expert.score == b.expert.score and a.window == b.window
+    assert a.expert.score == b.expert.score and a.channel == b.channel
+    assert a.windows == b.windows
     for feature in ("max", "mean", "std", "frequency"):
-        assert getattr(b.features["plate"], feature) == pytest.approx(
-            getattr(a.features["plate"], feature), abs=1e-3
+        assert getattr(b.features["settled"]["plate"], feature) == pytest.approx(
+            getattr(a.features["settled"]["plate"], feature), abs=1e-3
         )
 
 

@@ -24,6 +24,7 @@ from massage_opt.ocp.constraints import LinkClearance
 from massage_opt.pipeline import prepare
 from massage_opt.planner import load_plan, plan
 from massage_opt.problem import load_problem
+from massage_opt.techniques import fitted_profile
 
 REFINE = 10  # samples per knot interval in the independent checks
 
@@ -61,7 +62,7 @@ def test_constraints_hold_between_knots(plans, robot, scene, technique):
     tpl_max = 0.0
     from massage_opt.ocp.template import Template
 
-    template = Template(problem, scene, p.force.profile, p.period, p.amplitude)
+    template = Template(problem, scene, p.force.profile, p.period, p.amplitude, len(p.t) - 1)
     ref = template.sample(fine["t"])
     for k, q in enumerate(fine["q"]):
         pose = scene.robot_base * frame_pose(robot, q, problem.tool)
@@ -69,7 +70,8 @@ def test_constraints_hold_between_knots(plans, robot, scene, technique):
         n = scene.surface_normal(x, y)
         angle = math.acos(np.clip(-pose.rotation[:, 2] @ n, -1, 1))
         assert angle <= cone + 1e-6, (k, math.degrees(angle))
-        height = z - scene.surface_height(x, y)
+        # the tool's lowest point: a flat face meets the skin the sag before its frame
+        height = z - scene.surface_height(x, y) - ref.sag[k]
         if ref.contact[k]:
             assert height >= -ref.depth_limit[k] - 1e-6  # ISO force limit via tissue
         else:
@@ -79,7 +81,9 @@ def test_constraints_hold_between_knots(plans, robot, scene, technique):
         tpl_max = max(tpl_max, float(np.linalg.norm(pose.translation - ref.position[k])))
     # the template is fitted within the problem's stated tolerance, between knots too
     assert tpl_max <= problem.constraints.position_tolerance
-    assert tpl_max == pytest.approx(p.template_error["position"], abs=1e-6)
+    # the same figure as the plan's own check, up to where each samples the largest
+    # deviation between knots
+    assert tpl_max == pytest.approx(p.template_error["position"], abs=3e-5)
     assert p.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
 
 
@@ -102,13 +106,16 @@ def test_cycle_is_periodic_and_follows_its_technique(plans, scene, technique):
         offset = p.tool_position - target.position
         lateral = offset - np.outer(offset @ target.normal, target.normal)
         assert np.max(np.linalg.norm(lateral, axis=1)) < 0.002
-        depth = -(offset @ target.normal)
+        # the palm's lowest point, the sag under its face below the frame, indents the body
+        depth = -(offset @ target.normal) + p.template.sag
         tissue = scene.regions[p.info.region].tissue
         assert np.max(depth) == pytest.approx(tissue.depth_for_force(p.f_d.max()), abs=0.003)
-        assert p.f_d.max() == pytest.approx(42.59, rel=0.02)
+        # the spike as the plan's knots resolve it: at most the profile's peak
+        assert p.f_d_at(np.linspace(0.0, p.period, 20001)).max() <= fitted_profile(
+            "press").peak * 1.01
         assert p.frequency == pytest.approx(0.14)
     if technique == "vibrate":
-        assert p.contact.any() and not p.contact.all()  # approach, hold, retract
+        assert p.contact.all()  # held on the point for the whole cycle
         hold = p.f_d > 0
         assert np.all(p.contact[hold])  # force only where the tool may indent
         assert np.mean(p.f_d[hold]) == pytest.approx(20.07, abs=1.5)  # Table I mean
@@ -119,7 +126,10 @@ def test_cycle_is_periodic_and_follows_its_technique(plans, scene, technique):
 
 def test_check_detects_violations(robot, scene):
     """The independent check is not a rubber stamp: a perturbed solution fails it."""
+    # the paper's smooth eq. 5 press: 30 knots follow it within the template tolerance
     problem = load_problem("press")
+    problem = dataclasses.replace(problem, force=dataclasses.replace(
+        problem.force, profile="paper-eq5", peak=42.59))  # fmt: skip
     ocp = build_ocp(problem, robot, scene, knots=30)
     sol = solve_ocp(ocp)
     assert sol.max_violation <= 1e-5  # IPOPT relaxes bounds by 1e-8 x |limit|
@@ -217,7 +227,7 @@ def test_cli_plan_writes_atomically_and_fails_cleanly(tmp_path, capsys):
     assert "Solve_Succeeded" in capsys.readouterr().out
     bad = tmp_path / "bad.toml"
     bad.write_text((load_problem("press").source and open(load_problem("press").source).read())
-                   .replace("knots = 100", "knots = 2"))  # fmt: skip
+                   .replace("knots = 200", "knots = 2"))  # fmt: skip
     target = tmp_path / "never.json"
     assert main(["plan", "press", "--problem", str(bad), "--out", str(target)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -295,7 +305,15 @@ def test_beat_session_starts_at_the_top_of_the_stroke(robot, scene, beat_nearest
     assert full.check(robot.limits, tol=1e-6).ok
 
 
-@pytest.mark.parametrize("technique", ["press", "push", "vibrate"])
+def test_a_held_point_has_no_time_optimal_bound(prepared):
+    """Vibrate holds one configuration: its path has no length, TOPPRA has nothing to
+    parameterize, and the plan says so (None) instead of a number."""
+    p = prepared["vibrate"]
+    assert np.ptp(p.plan.q, axis=0).max() < 1e-6
+    assert p.time_optimal_period is None
+
+
+@pytest.mark.parametrize("technique", ["press", "push"])
 def test_plan_reports_the_time_optimal_bound(prepared, robot, technique):
     """TOPPRA's rest-to-rest optimum of the cycle's path is below the planned period (the
     expert's timing), and a retiming of that path can never be faster than it."""

@@ -34,7 +34,7 @@ def test_problem_suite(path):
     assert by_path == by_name
     assert by_path.technique in TECHNIQUES
     assert by_path.timing.cycle_period > 0
-    assert 0 <= by_path.force.mean <= by_path.force.peak
+    assert 0 <= by_path.force.mean <= (by_path.force.peak or by_path.force.mean)
     assert by_path.solver.solver in ("ipopt", "fatrop")
     assert by_path.solver.knots >= 10
 
@@ -61,17 +61,17 @@ PRESS = (PROBLEMS_DIR / "press.toml").read_text()
 # (id, file text, exception type, words the message must contain)
 BAD = [
     ("unknown-top-key", PRESS + "\ncolour = 'red'\n", ProblemError, ["colour", "unknown"]),
-    ("unknown-section-key", _edit(PRESS, "knots = 100", "knots = 100\nnodes = 3"),
+    ("unknown-section-key", _edit(PRESS, "knots = 200", "knots = 200\nnodes = 3"),
      ProblemError, ["solver.nodes", "unknown", "knots"]),
-    ("wrong-type-int", _edit(PRESS, "knots = 100", 'knots = "many"'),
+    ("wrong-type-int", _edit(PRESS, "knots = 200", 'knots = "many"'),
      ProblemError, ["solver.knots", "wrong type", "integer"]),
-    ("float-for-int", _edit(PRESS, "knots = 100", "knots = 100.5"),
+    ("float-for-int", _edit(PRESS, "knots = 200", "knots = 200.5"),
      ProblemError, ["solver.knots", "integer"]),
     ("bool-for-number", _edit(PRESS, "frequency = 0.14", "frequency = true"),
      ProblemError, ["timing.frequency", "number"]),
-    ("out-of-range-low", _edit(PRESS, "knots = 100", "knots = 3"),
+    ("out-of-range-low", _edit(PRESS, "knots = 200", "knots = 3"),
      ProblemError, ["solver.knots", "out of range", "[10, 2000]"]),
-    ("out-of-range-high", _edit(PRESS, "peak = 42.59", "peak = 500.0"),
+    ("out-of-range-high", _edit(PRESS, "mean = 15.64", "mean = 15.64\npeak = 500.0"),
      ProblemError, ["force.peak", "[0, 210]"]),
     ("bad-choice", _edit(PRESS, 'solver = "ipopt"', 'solver = "snopt"'),
      ProblemError, ["solver.solver", "'fatrop'", "'ipopt'"]),
@@ -83,8 +83,10 @@ BAD = [
      ProblemError, ["timing.frequency", "missing"]),
     ("section-not-table", "solver = 3\n" + _edit(PRESS, "[solver]\n", "[solverx]\n"),
      ProblemError, ["solver", "must be a table"]),
-    ("mean-above-peak", _edit(PRESS, "mean = 15.64", "mean = 99.0"),
+    ("mean-above-peak", _edit(PRESS, "mean = 15.64", "mean = 99.0\npeak = 42.59"),
      ProblemError, ["force.mean", "peak"]),
+    ("unknown-profile", _edit(PRESS, '# profile = "paper-eq5"', 'profile = "paper-eq6"'),
+     ProblemError, ["force.profile", "'paper-eq6'", "'paper-eq5'", "'fitted'"]),
     ("nan", _edit(PRESS, "tolerance = 1e-6", "tolerance = nan"),
      ProblemError, ["solver.tolerance", "finite"]),
     ("malformed-toml", PRESS + "\n[solver\n", FileFormatError, ["malformed TOML"]),

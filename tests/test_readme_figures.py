@@ -34,6 +34,11 @@ def _report():
     techniques = {}
     for name, ours, paper in (("beat", 1, 2), ("press", 7, 3), ("push", 4, 4), ("vibrate", 5, 4)):
         techniques[name] = {
+            "scores": {
+                w: {src: {"score": max(ours - k - (w == "settled"), 0)}
+                    for k, src in enumerate(("f_d", "plate", "wrist"))}
+                for w in ("whole", "settled")
+            },
             "expert": {"score": ours, "total": 7},
             "paper_robot": {"score": paper, "total": 7},
             "tracking": {},
@@ -123,8 +128,9 @@ def _outside(figures, text):
 def test_render_quotes_the_report(figures):
     blocks = figures.render(_report())
     text = blocks["reproduce"]
-    assert "| beat / press / push / vibrate | 1 / 7 / 4 / 5 | 2 / 3 / 4 / 4 |" in text
-    assert "| total | **17 / 28** | 13 / 28 |" in text
+    assert "| desired force f_d, whole technique phase | 1 | 7 | 4 | 5 | 17 / 28 |" in text
+    assert "| wrist FT 300-S, settled window | 0 | 4 | 1 | 2 | 7 / 28 |" in text
+    assert "| the paper's robot (its Table II) | 2 | 3 | 4 | 4 | 13 / 28 |" in text
     assert "| press | 1.50 / 20.2 | 0.31 / 0.77 |" in text
     assert "| vibrate (vs the vibration-period mean of f_d) | 3.90 / 11.0 | 3.10 / 9.00 |" in text
     assert "within 0.2 N" in text  # largest wrist-plate RMS gap 0.12 N, rounded up
@@ -149,7 +155,7 @@ def test_check_fails_on_mismatch_and_passes_after_write(figures, files, capsys):
     before = readme.read_text()
     assert figures.main(["--report", str(report), "--readme", str(readme)]) == 1
     out = capsys.readouterr().out
-    assert out.startswith("---") and "+| total | **17 / 28** | 13 / 28 |" in out
+    assert out.startswith("---") and "+| plate, whole technique phase | 0 | 6 | 3 | 4 |" in out
     assert readme.read_text() == before  # --check writes nothing
     assert figures.main(["--report", str(report), "--readme", str(readme), "--write"]) == 0
     after = readme.read_text()
@@ -169,7 +175,7 @@ def test_timing_is_not_checked_but_a_cell_is(figures, files):
     other["techniques"]["press"]["meta"]["real_time_factor"] = 0.5
     report.write_text(json.dumps(other))
     assert figures.main(["--report", str(report), "--readme", str(readme)]) == 0
-    other["techniques"]["push"]["expert"]["score"] = 3
+    other["techniques"]["push"]["scores"]["whole"]["plate"]["score"] = 2
     report.write_text(json.dumps(other))
     assert figures.main(["--report", str(report), "--readme", str(readme)]) == 1
 

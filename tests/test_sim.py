@@ -179,9 +179,10 @@ def _contact(log):
 
 
 def test_press_tracks_desired_force(runs):
-    log = _run(runs, "press", cycles=1, duration=4.0)
+    log = _run(runs, "press", cycles=1, duration=5.0)
     assert np.all(np.isfinite(log.q)) and np.all(np.isfinite(log.plate_force))
-    m = _contact(log) & (log.t > log.t[_contact(log)][0] + 1.5)
+    # the contact is settled during the rest before the technique (phase "contact")
+    m = _contact(log) & (log.t > log.t[_contact(log)][0] + 0.5)
     assert m.sum() > 100
     err = log.plate_force[m] - log.f_d[m]
     assert np.sqrt(np.mean(err**2)) < 1.5  # [N] after settling
@@ -222,25 +223,30 @@ def test_push_strokes_along_the_body_in_contact(runs):
     assert abs(log.plate_force[c].mean() - log.f_d[c].mean()) < 0.3 * log.f_d[c].mean()
 
 
-def test_vibrate_switches_module_on_at_target(runs):
-    from massage_opt.analysis.features import spectrum
+def test_vibrate_holds_on_the_point_and_vibrates_with_the_envelope(runs):
+    """The hand stays on the acupoint for the whole technique (the expert's vibrate never
+    drops below 14 N), the module switches on once, at the technique's start, on target,
+    and its stroke follows the profile's envelope: the plate's kurtosis is a modulated
+    oscillation's, not a sine's (-1.5)."""
+    from massage_opt.analysis.features import features
 
     log = _run(runs, "vibrate", cycles=3, watchdog=True)
     assert not [e for e in log.events if e["kind"] == "safety"]
     on = [e for e in log.events if e["cause"] == "vibration_on"]
-    assert on, "vibration module never switched on"
-    assert on[0]["values"]["force"] >= 0.9 * on[0]["values"]["f_d"]
-    vib = log.vibration
-    assert vib.sum() > 100
-    spec = spectrum(log.plate_force[vib] - log.plate_force[vib].mean(), log.rate)
-    assert spec.peak == pytest.approx(7.49, rel=0.05)
-    # switching off fades the head out: no knock on the wrist channel (a target jump to 0
-    # read up to ~90 N here, 13 N at the third switch-off of this run)
     off = [e["t"] for e in log.events if e["cause"] == "vibration_off"]
-    assert len(off) == 3
-    for t_off in off:
-        m = (log.t > t_off - 0.05) & (log.t < t_off + 0.25)
-        assert np.abs(log.wrist_force[m] - log.plate_force[m]).max() < 4.0  # [N]
+    assert len(on) == 1 and len(off) == 1
+    assert on[0]["values"]["force"] >= 0.9 * on[0]["values"]["f_d"]
+    tech = log.mask("technique")
+    assert on[0]["t"] - log.t[tech][0] < 0.1  # from the technique's start
+    vib = log.vibration & tech
+    settled = vib & (log.t > on[0]["t"] + 1.0)
+    assert log.plate_force[settled].min() > 10.0  # on the body throughout
+    feats = features(log.plate_force, log.rate, mask=settled)
+    assert feats.frequency == pytest.approx(7.49, rel=0.02)
+    assert feats.kurtosis > -1.0  # modulated (the fitted profile: -0.08)
+    # switching off fades the head out: no knock on the wrist channel
+    m = (log.t > off[0] - 0.05) & (log.t < off[0] + 0.25)
+    assert np.abs(log.wrist_force[m] - log.plate_force[m]).max() < 4.0  # [N]
 
 
 def test_beat_runs_in_position_mode_with_strike_correction(runs):
@@ -266,11 +272,17 @@ class _Tense:
 
 
 def test_stiffness_step_mid_press_bounded_and_recovers(runs):
-    log = _run(runs, "press", cycles=1, duration=4.5, faults=[_Tense(2.5)])
-    after = log.t >= 2.5
+    from massage_opt.pipeline import session_of
+
+    robot, scene, cycle = runs
+    session = session_of(cycle["press"], robot, scene, cycles=1)
+    start = float(session.t[session.phase_mask("technique")][0])
+    step = start + 1.0
+    log = _run(runs, "press", cycles=1, duration=step + 2.0, faults=[_Tense(step)])
+    after = log.t >= step
     m = after & _contact(log)
     assert log.plate_force[m].max() < 2.5 * log.f_d[m].max()  # k doubles at a fixed depth: 2x
-    late = m & (log.t > 3.5)
+    late = m & (log.t > step + 1.0)
     assert np.abs(log.plate_force[late] - log.f_d[late]).max() < 0.1 * log.f_d[late].mean() + 1.0
 
 
@@ -344,7 +356,8 @@ def test_admittance_converges_to_constant_force_on_untuned_tissue(runs, factor):
 
     log = simulate(session_of(hold, robot, scene, cycles=1), robot, scene,
                    faults=[_Stiffness(factor)])  # fmt: skip
-    contact = log.mask("technique") & (log.f_d > 0)
+    # from the first contact: the rest before the technique (phase "contact") included
+    contact = log.f_d > 0
     t_contact = log.t[contact][0]
     settled = contact & (log.t > t_contact + 1.6)
     assert settled.sum() > 50

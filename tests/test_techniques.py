@@ -10,10 +10,11 @@ import pytest
 from massage_opt.analysis.compare import compare
 from massage_opt.analysis.features import FEATURE_NAMES
 from massage_opt.analysis.reference import EXPERT
-from massage_opt.errors import InvalidInput, UnknownTechnique
+from massage_opt.errors import InvalidInput, UnknownName, UnknownTechnique
 from massage_opt.techniques import (
     TECHNIQUES,
     BeatProfile,
+    PressPlateauProfile,
     PressProfile,
     fit_profile,
     fitted_profile,
@@ -45,10 +46,37 @@ def test_fitted_profile_matches_table_i(table_i_comparison, technique, feature):
     assert cell.passed, f"{cell.measured:.3f} vs {cell.reference:.3f} (tol {cell.tolerance:.3f})"
 
 
-def test_only_press_mean_and_std_are_exceptions(table_i_comparison):
-    failed = {(c.technique, c.feature) for c in table_i_comparison.failed()}
-    assert failed == {("press", "mean"), ("press", "std")}
-    assert table_i_comparison.score == 26
+def test_every_fitted_profile_reaches_all_of_table_i(table_i_comparison):
+    assert table_i_comparison.failed() == ()
+    assert table_i_comparison.score == 28
+
+
+def test_paper_press_misses_table_i_mean_and_std_only():
+    """The paper's eq. 5, kept as the named alternative, fitted to the same row: its two
+    documented exceptions and nothing else."""
+    p = fitted_profile("press", "paper-eq5")
+    assert isinstance(p, PressProfile)
+    failed = {c.feature for c in compare({"press": p.features(1000.0, 20)}, EXPERT).failed()}
+    assert failed == set(PressProfile.EXPERT_UNMATCHED) == {"mean", "std"}
+
+
+def test_press_plateau_rests_presses_and_spikes():
+    p = fitted_profile("press")
+    assert isinstance(p, PressPlateauProfile)
+    t = np.arange(0.0, p.period, 1e-3)
+    f = p(t)
+    # a light rest most of the time, a press plateau, a spike no narrower than MIN_SPIKE
+    assert np.mean(np.abs(f - p.low) < 0.05) > 0.2
+    assert np.mean(np.abs(f - p.plateau) < 0.05) > 0.4
+    assert f.max() == pytest.approx(p.peak, abs=1e-3)
+    above = t[f > 0.5 * (p.plateau + p.peak)]
+    assert above.max() - above.min() >= 0.5 * PressPlateauProfile.MIN_SPIKE - 2e-3
+    # smooth: no step larger than the ramps allow at 1 kHz
+    assert np.max(np.abs(np.diff(f))) < 1.0
+    with pytest.raises(InvalidInput):
+        force_profile("press", plateau=5.0)  # below the rest
+    with pytest.raises(UnknownName):
+        fitted_profile("press", "paper-eq6")
 
 
 @pytest.mark.parametrize("sine_period", [0.5, 1.0, 3.14, 10.0, 50.0])
@@ -63,7 +91,7 @@ def test_press_shape_cannot_reach_table_i_mean_and_std(sine_period):
 
 
 def test_press_follows_eq_5():
-    p = fitted_profile("press")
+    p = fitted_profile("press", "paper-eq5")
     T, A, c = p.sine_period, p.amplitude, p.offset
     assert p.period == pytest.approx(T + 4.0)
     assert p.frequency == pytest.approx(EXPERT["press"].frequency, rel=1e-6)
@@ -119,8 +147,8 @@ def test_beat_is_loaded_with_brief_unloaded_gaps():
 
 
 def test_force_profile_overrides_and_errors():
-    p = force_profile("press", peak_hold=2.0)
-    assert p.period == pytest.approx(fitted_profile("press").sine_period + 3.0)
+    p = force_profile("press", "paper-eq5", peak_hold=2.0)
+    assert p.period == pytest.approx(fitted_profile("press", "paper-eq5").sine_period + 3.0)
     assert force_profile("vibrate").params == fitted_profile("vibrate").params
     with pytest.raises(UnknownTechnique):
         fitted_profile("knead")

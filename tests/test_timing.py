@@ -6,6 +6,7 @@ Tolerance: every limit must hold at every sample within a relative 1e-6
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -383,6 +384,33 @@ def test_session_is_one_checked_trajectory():
         session(home, cycle, 1, gentle, move_limits=limits)
 
 
+def test_session_rests_in_contact_before_the_technique():
+    """A dwell: the cycle is started at a contact sample where the arm is slowest, the
+    approach ends there at rest, the tool rests ``dwell`` s at that sample's force (phase
+    "contact"), and a Ruckig move brings it into the cycle's state; every limit holds."""
+    limits = make_limits(n=4)
+    cycle = retime(sine_plan(4, 0.1, 1.25), limits, method="ruckig")
+    home = np.zeros(4)
+    full = session(home, cycle, 2, limits, dwell=0.5)
+    assert full.check(limits, tol=TOL).ok
+    labels = [label for label, _, _ in full.phases()]
+    assert labels == ["approach", "contact", "technique", "retract"]
+    runs = {label: (a, b) for label, a, b in full.phases()}
+    a, b = runs["contact"]
+    rest = slice(a, a + int(round(0.5 / full.period)))
+    assert not np.any(full.dq[rest]) and np.ptp(full.q[rest], axis=0).max() == 0.0
+    assert np.all(full.f_d[a:b] == full.f_d[a])  # the force the technique starts with
+    start = runs["technique"][0]
+    speeds = np.linalg.norm(cycle.dq[:-1], axis=1)
+    assert np.linalg.norm(full.dq[start]) <= speeds.min() + 1e-3 + 1e-9
+    assert full.f_d[a] == pytest.approx(full.f_d[start])
+    assert full.meta["session"]["dwell_duration"] >= 0.5
+    # no dwell without contact
+    no_force = dataclasses.replace(cycle, f_d=np.zeros(cycle.n_samples))
+    assert "contact" not in {lab for lab, _, _ in session(home, no_force, 1, limits,
+                                                          dwell=0.5).phases()}
+
+
 def test_session_joins_a_non_periodic_cycle_with_transitions():
     limits = make_limits(n=3)
     cycle = retime(np.array([[0.0, 0.0, 0.0], [0.3, 0.2, -0.1]]), limits)
@@ -703,3 +731,16 @@ def test_toppra_retimes_a_path_with_holds():
     assert traj.check(limits).ok
     assert np.allclose(traj.q[[0, -1]], q[[0, -1]], atol=1e-9)
     assert traj.duration >= min_duration(path, limits) - 1e-9
+
+
+def test_a_retimed_plan_samples_its_desired_force_exactly(plans, robot):
+    """The press's 0.25 s spike is a few knots wide: the trajectory samples the profile
+    itself at every 8 ms, not the knots' interpolation."""
+    plan = plans["press"]
+    traj = retime(plan, robot.limits, method="ruckig")
+    tau = traj.t / traj.meta["timing"]["time_scale"]  # plan time of each sample
+    np.testing.assert_allclose(traj.f_d, plan.f_d_at(np.minimum(tau, plan.t[-1])), atol=1e-9)
+    fine = plan.f_d_at(np.linspace(0.0, plan.t[-1], 100001))
+    assert traj.f_d.max() == pytest.approx(fine.max(), abs=0.05)
+    # between the knots: more than their interpolation shows
+    assert fine.max() > np.interp(np.linspace(0.0, plan.t[-1], 100001), plan.t, plan.f_d).max()

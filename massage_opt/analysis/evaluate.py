@@ -38,7 +38,13 @@ import numpy as np
 
 from massage_opt._io import jsonable
 from massage_opt.analysis.compare import DEFAULT_RULE, Comparison, ToleranceRule, compare
-from massage_opt.analysis.features import FEATURE_NAMES, FEATURE_UNITS, Features, features
+from massage_opt.analysis.features import (
+    FEATURE_NAMES,
+    FEATURE_UNITS,
+    Features,
+    features,
+    segments,
+)
 from massage_opt.analysis.reference import EXPERT, PAPER_ROBOT
 from massage_opt.errors import InvalidInput
 from massage_opt.techniques import TECHNIQUE_REGISTRY, get_technique
@@ -70,15 +76,53 @@ class TrackingError:
     reference: str = "f_d"
 
 
+#: The evaluation windows, headline first (module docstring).
+WINDOWS = ("whole", "settled")
+#: The force sources scored against Table I: the plan's desired force and both channels.
+SOURCES = ("f_d", "plate", "wrist")
+
+
+@dataclass(frozen=True)
+class EvalWindow:
+    """The samples one score is computed on.
+
+    Attributes:
+        name: ``"whole"`` or ``"settled"``.
+        description: What the window holds, in words (e.g. ``"vibration on, from 1 s
+            after the first contact"``).
+        start: Time of its first sample [s].
+        end: Time of its last sample [s].
+        samples: Number of samples.
+        segments: Number of contiguous runs (features are computed per run, never
+            spliced).
+        mask: The samples (boolean, the log's length); not serialized.
+    """
+
+    name: str
+    description: str
+    start: float
+    end: float
+    samples: int
+    segments: int
+    mask: np.ndarray = field(repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in asdict(self).items() if k != "mask"}
+
+
 @dataclass
 class TechniqueEvaluation:
     """One technique's run, evaluated.
 
     Attributes:
         technique: Technique name.
-        window: ``"technique"`` or ``"contact"`` (see the module docstring).
-        features: Features per channel (``"plate"``, ``"wrist"``) and of ``"f_d"``.
-        expert: Comparison of the chosen channel with Table I (7 cells).
+        channel: The channel of the headline comparison ``expert``: the lower scoring of
+            plate and wrist on the whole technique phase (unless the caller chose one).
+        windows: The evaluation windows by name (:data:`WINDOWS`).
+        features: Features per window and source (``features["whole"]["plate"]``);
+            sources :data:`SOURCES`.
+        scores: Comparison with Table I per window and source (7 cells each).
+        expert: The headline comparison: ``scores["whole"][channel]``.
         paper_robot: Comparison of the paper's robot (Table II) with Table I.
         tracking: Tracking errors per channel (press, push, vibrate); for vibrate also
             ``"plate_mean"`` against the vibration-period mean of f_d.
@@ -87,20 +131,30 @@ class TechniqueEvaluation:
     """
 
     technique: str
-    window: str
-    features: dict[str, Features]
+    channel: str
+    windows: dict[str, EvalWindow]
+    features: dict[str, dict[str, Features]]
+    scores: dict[str, dict[str, Comparison]]
     expert: Comparison
     paper_robot: Comparison
     tracking: dict[str, TrackingError] = field(default_factory=dict)
     reasons: dict[str, str] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
 
+    def score(self, source: str, window: str = "whole") -> int:
+        """Cells of ``source`` on ``window`` within tolerance of Table I."""
+        return self.scores[window][source].score
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-serializable dict."""
         return {
             "technique": self.technique,
-            "window": self.window,
-            "features": {k: v.to_dict() for k, v in self.features.items()},
+            "channel": self.channel,
+            "windows": {k: w.to_dict() for k, w in self.windows.items()},
+            "features": {w: {k: v.to_dict() for k, v in f.items()}
+                         for w, f in self.features.items()},  # fmt: skip
+            "scores": {w: {k: v.to_dict() for k, v in c.items()}
+                       for w, c in self.scores.items()},  # fmt: skip
             "expert": self.expert.to_dict(),
             "paper_robot": self.paper_robot.to_dict(),
             "tracking": {k: asdict(v) for k, v in self.tracking.items()},
@@ -115,18 +169,26 @@ class Evaluation:
 
     Attributes:
         techniques: Per-technique evaluations, in order.
-        channel: Channel compared with the expert (``"plate"`` or ``"wrist"``).
         rule: Tolerance rule.
     """
 
     techniques: dict[str, TechniqueEvaluation]
-    channel: str
     rule: ToleranceRule = DEFAULT_RULE
+
+    def total_of(self, source: str, window: str = "whole") -> int:
+        """Cells of ``source`` on ``window`` within tolerance, summed over the techniques
+        (missing sources, e.g. a constant f_d, count 0)."""
+        return sum(
+            e.scores[window][source].score
+            for e in self.techniques.values()
+            if source in e.scores.get(window, {})
+        )
 
     @property
     def score(self) -> int:
-        """Cells of ours within tolerance of the expert."""
-        return sum(e.expert.score for e in self.techniques.values())
+        """The headline fidelity: the lower of the plate's and the wrist's cells within
+        tolerance of Table I on the whole technique phase."""
+        return min(self.total_of("plate"), self.total_of("wrist"))
 
     @property
     def total(self) -> int:
@@ -138,46 +200,82 @@ class Evaluation:
         """Cells of the paper's robot (Table II) within tolerance of the expert."""
         return sum(e.paper_robot.score for e in self.techniques.values())
 
+    def score_matrix(self) -> dict[str, dict[str, int]]:
+        """``{window: {source: cells}}`` over all techniques."""
+        return {w: {s: self.total_of(s, w) for s in SOURCES} for w in WINDOWS}
+
     def table(self) -> str:
-        """The Table II analog: per technique and feature, expert | paper robot | ours,
-        each robot value with ok/FAIL under the rule, then the scores."""
+        """The Table II analog: per technique and feature, expert | paper robot | f_d,
+        plate and wrist on the whole technique phase and on the settled window, each
+        with ok/FAIL under the rule; the windows; then the scores."""
         lines = []
         for name, ev in self.techniques.items():
-            lines.append(f"{name} (window: {ev.window}, channel: {self.channel})")
-            head = f"  {'feature':<15}{'expert':>9}{'paper robot':>18}{'ours':>16}"
+            lines.append(f"{name}")
+            for w in ev.windows.values():
+                lines.append(
+                    f"  window {w.name}: {w.description}; {w.start:.2f}-{w.end:.2f} s, "
+                    f"{w.samples} samples in {w.segments} segment(s)"
+                )
+            cols = [(w, s) for w in WINDOWS for s in SOURCES]
+            head = f"  {'feature':<15}{'expert':>8}{'paper':>13}" + "".join(
+                f"{s + ' ' + w[0]:>13}" for w, s in cols
+            )
             lines.append(head)
             for feature in FEATURE_NAMES:
-                mine = ev.expert.cell(name, feature)
                 paper = ev.paper_robot.cell(name, feature)
                 label = f"{feature} [{FEATURE_UNITS[feature]}]"
-                lines.append(
-                    f"  {label:<15}{mine.reference:>9.2f}"
-                    f"{paper.measured:>12.2f} {'ok' if paper.passed else 'FAIL':>5}"
-                    f"{mine.measured:>10.2f} {'ok' if mine.passed else 'FAIL':>5}"
-                )
+                row = f"  {label:<15}{paper.reference:>8.2f}{_cell_text(paper)}"
+                for w, s in cols:
+                    comparison = ev.scores[w].get(s)
+                    row += _cell_text(comparison.cell(name, feature)) if comparison else (
+                        f"{'-':>13}")  # fmt: skip
+                lines.append(row)
+            row = f"  {'cells':<15}{'':>8}{ev.paper_robot.score:>10}/7 "
+            for w, s in cols:
+                comparison = ev.scores[w].get(s)
+                row += f"{comparison.score if comparison else 0:>10}/7 "
+            lines.append(row)
             for channel, err in ev.tracking.items():
                 lines.append(
                     f"  tracking ({channel} vs {err.reference}): RMS {err.rms:.2f} N, max "
                     f"{err.max:.2f} N; after {SETTLE_TIME:g} s: RMS {err.rms_settled:.2f} N, "
                     f"max {err.max_settled:.2f} N"
                 )
+            for feature, why in ev.reasons.items():
+                lines.append(f"  {feature} ({ev.channel}, whole) failed: {why}")
             lines.append("")
+        lines.append("columns: w = whole technique phase (first to last planned contact), "
+                     "s = settled window; f_d = the plan's desired force (the model's "
+                     "ceiling), plate = force plate (the expert's instrument), wrist = FT "
+                     "300-S (the paper robot's)")  # fmt: skip
+        matrix = self.score_matrix()
+        for w in WINDOWS:
+            lines.append(
+                f"cells on the {w} window: "
+                + ", ".join(f"{s} {matrix[w][s]}/{self.total}" for s in SOURCES)
+            )
         lines.append(
-            f"fidelity (cells within tolerance of Table I): ours {self.score}/{self.total}, "
-            f"paper robot {self.paper_score}/{self.total}"
+            f"fidelity (headline: the lower of plate and wrist on the whole technique "
+            f"phase): ours {self.score}/{self.total}, paper robot {self.paper_score}/"
+            f"{self.total}"
         )
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serializable dict (the ``report.json`` content)."""
         return {
-            "channel": self.channel,
+            "headline": "the lower of plate and wrist on the whole technique phase",
             "rule": asdict(self.rule),
             "score": self.score,
             "paper_score": self.paper_score,
             "total": self.total,
+            "scores": self.score_matrix(),
             "techniques": {k: v.to_dict() for k, v in self.techniques.items()},
         }
+
+
+def _cell_text(cell: Any) -> str:
+    return f"{cell.measured:>8.2f} {'ok' if cell.passed else 'FAIL':>4}"
 
 
 def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
@@ -211,18 +309,31 @@ def tracking_error(
     )
 
 
-def _features(x: np.ndarray, rate: float) -> Features:
+def _features(x: np.ndarray, rate: float, mask: np.ndarray | None = None) -> Features:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # short quick runs: the record says its cycles
-        return features(x, rate)
+        # short quick runs: the record's cycles and periodicity are in its features
+        warnings.simplefilter("ignore")
+        return features(x, rate, mask=mask)
 
 
-def window_mask(log: Any, technique: str) -> tuple[np.ndarray, str]:
-    """Boolean mask of the samples evaluated and the window's name (module docstring)."""
+def _planned_contact(log: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The technique phase (the whole log if it has none) and its samples from the first
+    to the last planned contact (``f_d > 0``)."""
     technique_phase = log.mask("technique")
     if not technique_phase.any():
         technique_phase = np.ones(len(log.t), dtype=bool)
     contact = np.flatnonzero(technique_phase & (log.f_d > 0))
+    whole = technique_phase.copy()
+    if contact.size:
+        whole[: contact[0]] = False
+        whole[contact[-1] + 1 :] = False
+    return technique_phase, whole
+
+
+def window_mask(log: Any, technique: str) -> tuple[np.ndarray, str]:
+    """The settled window: boolean mask of its samples and its name (module docstring)."""
+    technique_phase, whole = _planned_contact(log)
+    contact = np.flatnonzero(whole)
     if contact.size:
         # steady operation: from SETTLE_TIME after the first contact of the technique
         technique_phase = technique_phase & (log.t >= log.t[contact[0]] + SETTLE_TIME)
@@ -237,11 +348,39 @@ def window_mask(log: Any, technique: str) -> tuple[np.ndarray, str]:
     return technique_phase, "technique"
 
 
+_SETTLED = {
+    "vibration on": "the vibration module on, from {s:g} s after the first contact",
+    "contact": "planned contact (f_d > 0), from {s:g} s after the first contact",
+    "technique": "the technique phase from {s:g} s after the first contact",
+}
+
+
+def windows(log: Any, technique: str) -> dict[str, EvalWindow]:
+    """The two evaluation windows of a run (:data:`WINDOWS`): ``"whole"``, the technique
+    phase from its first to its last planned contact, and ``"settled"``
+    (:func:`window_mask`)."""
+    _, whole = _planned_contact(log)
+    settled, name = window_mask(log, technique)
+    described = {
+        "whole": (whole, "the technique phase, first to last planned contact (f_d > 0)"),
+        "settled": (settled, _SETTLED[name].format(s=SETTLE_TIME)),
+    }
+    out = {}
+    for key, (mask, text) in described.items():
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
+            raise InvalidInput("log", f"{technique} run without samples in its {key} window",
+                               "a run that reaches the technique phase")  # fmt: skip
+        out[key] = EvalWindow(key, text, float(log.t[idx[0]]), float(log.t[idx[-1]]),
+                              int(idx.size), len(segments(mask)), mask)  # fmt: skip
+    return out
+
+
 def evaluate_run(
     log: Any,
     technique: str | None = None,
     *,
-    channel: str = "plate",
+    channel: str | None = None,
     rule: ToleranceRule = DEFAULT_RULE,
 ) -> TechniqueEvaluation:
     """Evaluate one run log (see the module docstring).
@@ -249,37 +388,43 @@ def evaluate_run(
     Args:
         log: A :class:`massage_opt.sim.log.RunLog`.
         technique: Technique name (default: the log's, ``log.info.technique``).
-        channel: ``"plate"`` (like the expert's ZTC-II) or ``"wrist"``.
+        channel: The headline channel: ``"plate"`` (like the expert's ZTC-II) or
+            ``"wrist"`` (like the paper's robot); default the lower scoring of the two on
+            the whole technique phase (the plate on a tie).
         rule: Tolerance rule.
     """
-    if channel not in CHANNELS:
+    if channel is not None and channel not in CHANNELS:
         raise InvalidInput("channel", channel, f"one of {CHANNELS}")
     technique = technique or str(log.technique or "")
     info = log.info
     if technique not in EXPERT:
         raise InvalidInput("technique", technique, f"one of {sorted(EXPERT)}")
-    mask, window = window_mask(log, technique)
+    wins = windows(log, technique)
     rate = log.rate
-    signals = {
-        "plate": log.plate_force[mask],
-        "wrist": log.wrist_force[mask],
-        "f_d": log.f_d[mask],
-    }
-    feats: dict[str, Features] = {}
-    for name, values in signals.items():
-        try:
-            feats[name] = _features(values, rate)
-        except InvalidInput:  # e.g. a short run whose window holds a constant f_d
-            if name == channel:
-                raise InvalidInput(
-                    "log",
-                    f"{technique} run of {log.t[-1]:.1f} s",
-                    f"a run whose steady window (from {SETTLE_TIME:g} s after the first "
-                    "contact) holds a varying force: run longer (more cycles)",
-                ) from None
-    mine = compare({technique: feats[channel]}, EXPERT, rule)
+    signals = {"f_d": log.f_d, "plate": log.plate_force, "wrist": log.wrist_force}
+    feats: dict[str, dict[str, Features]] = {}
+    scores: dict[str, dict[str, Comparison]] = {}
+    for key, win in wins.items():
+        feats[key], scores[key] = {}, {}
+        for source, values in signals.items():
+            try:
+                feats[key][source] = _features(values, rate, win.mask)
+            except InvalidInput:  # e.g. a short run whose window holds a constant f_d
+                if source != "f_d":
+                    raise InvalidInput(
+                        "log",
+                        f"{technique} run of {log.t[-1]:.1f} s",
+                        f"a run whose {key} window ({win.description}) holds a varying "
+                        "force: run longer (more cycles)",
+                    ) from None
+                continue
+            scores[key][source] = compare({technique: feats[key][source]}, EXPERT, rule)
+    if channel is None:
+        channel = min(CHANNELS, key=lambda ch: (scores["whole"][ch].score, ch != "plate"))
+    mine = scores["whole"][channel]
     paper = compare({technique: PAPER_ROBOT[technique]}, EXPERT, rule)
-    planned = compare({technique: feats["f_d"]}, EXPERT, rule) if "f_d" in feats else None
+    planned = scores["whole"].get("f_d")
+    mask = wins["whole"].mask
     tracking: dict[str, TrackingError] = {}
     if technique in TRACKED:
         # tracking covers every contact sample of the technique, the settling included
@@ -324,7 +469,7 @@ def evaluate_run(
                     f"; the planner slowed the cycle from {float(requested['frequency']):.2f} "
                     f"Hz to {float(used['frequency']):.2f} Hz to stay within the arm's limits"
                 )
-            if window == "technique" and cell.feature == "min" and float(log.f_d[mask].min()) <= 0:
+            if cell.feature == "min" and float(log.f_d[mask].min()) <= 0:
                 why += "; the plan lifts the tool off between cycles"
         else:
             why = (
@@ -346,7 +491,8 @@ def evaluate_run(
         **{k: log.meta[k] for k in ("real_time_factor", "simulated_time", "wall_time",
                                     "tissue_patches") if k in log.meta},  # fmt: skip
     }
-    return TechniqueEvaluation(technique, window, feats, mine, paper, tracking, reasons, meta)
+    return TechniqueEvaluation(technique, channel, wins, feats, scores, mine, paper, tracking,
+                               reasons, meta)  # fmt: skip
 
 
 #: A hand touches the body while its true contact force is above this [N].
@@ -379,7 +525,7 @@ def hands_summary(logs: Mapping[str, Any], combined: Any,
     mask, window = window_mask(combined, technique)
     out = {}
     for name, log in logs.items():
-        feats = _features(np.asarray(log.wrist_force)[mask], combined.rate)
+        feats = _features(np.asarray(log.wrist_force), combined.rate, mask)
         true = np.asarray(log.true_force)[mask]
         out[name] = HandSummary(float(feats.frequency), float(np.mean(true > CONTACT_FORCE)),
                                 float(np.max(true)) if true.size else 0.0, window)  # fmt: skip
@@ -387,20 +533,24 @@ def hands_summary(logs: Mapping[str, Any], combined: Any,
 
 
 def evaluate(
-    logs: Mapping[str, Any], *, channel: str = "plate", rule: ToleranceRule = DEFAULT_RULE
+    logs: Mapping[str, Any], *, channel: str | None = None, rule: ToleranceRule = DEFAULT_RULE
 ) -> Evaluation:
-    """Evaluate several runs ``{technique: RunLog}``: the Table II analog and scores."""
+    """Evaluate several runs ``{technique: RunLog}``: the Table II analog and scores
+    (``channel`` as :func:`evaluate_run`'s)."""
     if not isinstance(logs, Mapping) or not logs:
         raise InvalidInput("logs", logs, "a non-empty mapping {technique: RunLog}")
     return Evaluation(
         {name: evaluate_run(log, name, channel=channel, rule=rule) for name, log in logs.items()},
-        channel,
         rule,
     )
 
 
 __all__ = [
     "CONTACT_FORCE",
+    "EvalWindow",
+    "SOURCES",
+    "WINDOWS",
+    "windows",
     "SETTLE_TIME",
     "TRACKED",
     "Evaluation",

@@ -27,9 +27,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from massage_opt._io import atomic_path, check_output
+from massage_opt.analysis.evaluate import window_mask
 from massage_opt.analysis.features import Spectrum, segments, spectrum
 from massage_opt.analysis.recording import Recording
 from massage_opt.errors import InvalidInput, UnknownTechnique
+from massage_opt.techniques import TECHNIQUE_REGISTRY
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -124,10 +126,6 @@ def run_trace(log: Any, technique: str | None = None, *, channel: str = "plate")
     UnknownName
         An unknown channel.
     """
-    # evaluate imports the technique models; only a run log's plot needs them.
-    from massage_opt.analysis.evaluate import window_mask
-    from massage_opt.techniques import TECHNIQUE_REGISTRY
-
     if technique is not None and technique not in TECHNIQUE_REGISTRY:
         raise UnknownTechnique(technique, TECHNIQUE_REGISTRY)
     name = technique or str(log.technique or "")

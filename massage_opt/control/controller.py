@@ -69,8 +69,10 @@ from massage_opt.techniques import TECHNIQUE_REGISTRY
 from massage_opt.timing.ruckig_retime import OnlineFilter
 from massage_opt.timing.trajectory import Trajectory
 
-#: Vibration head stroke [m] (the joint allows 2 mm).
+#: Vibration head stroke [m] when a constant one is asked for (the joint allows 2 mm).
 VIBRATION_AMPLITUDE = 0.001
+#: Largest vibration head stroke [m] (the hand's vibration_joint range).
+VIBRATION_MAX_STROKE = 0.002
 #: Time constant of the offset's return to zero outside contact phases [s].
 RELEASE_TIME = 0.1
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
@@ -148,7 +150,10 @@ class MassageController:
             command; its trip starts the protective stop.
         learn: Add the cycle-to-cycle learned feed-forward (default on for push: a stroke
             meets the same tissue every cycle).
-        vibration_amplitude: Stroke of the vibration head [m].
+        vibration_amplitude: Stroke of the vibration head [m]; None (default): the stroke
+            follows the desired force's oscillation, its half range over one vibration
+            period divided by the nominal tissue's tangent stiffness at the mean force
+            (the profile's envelope drives the module), at most the joint's 2 mm.
         correction: The beat's strike correction (position mode only): a name in
             :data:`~massage_opt.control.correction.CORRECTIONS` (``"depth"``,
             ``"paper-eq4"``) or a :class:`StrikeCorrection`; None: the problem file's
@@ -168,7 +173,7 @@ class MassageController:
         admittance: AdaptiveAdmittance | None = None,
         watchdog: Watchdog | None = None,
         learn: bool | None = None,
-        vibration_amplitude: float = VIBRATION_AMPLITUDE,
+        vibration_amplitude: float | None = None,
         correction: str | StrikeCorrection | None = None,
     ) -> None:
         if not isinstance(session, Trajectory) or session.info is None:
@@ -187,7 +192,8 @@ class MassageController:
         self.period = float(session.period)
         self.payload_mass = float(payload_mass)
         self.watchdog = watchdog
-        self.vibration_amplitude = float(vibration_amplitude)
+        self.vibration_amplitude = (VIBRATION_AMPLITUDE if vibration_amplitude is None
+                                    else float(vibration_amplitude))  # fmt: skip
         self.admittance = admittance or AdaptiveAdmittance(period=self.period)
         self.admittance.reset()
         a = self.admittance
@@ -237,6 +243,10 @@ class MassageController:
         contact = np.flatnonzero(session.f_d > 0)
         self._first_contact = int(contact[0]) if contact.size else session.n_samples
         self._plateau = float(np.mean(session.f_d[contact])) if contact.size else 0.0
+        self._strokes: np.ndarray | None = None
+        if self._vibration and vibration_amplitude is None and contact.size and self.region:
+            self._strokes = _vibration_strokes(session, scene.region(self.region).tissue,
+                                               self._plateau, window)  # fmt: skip
         self.vibrating = False
         self.stop: ProtectiveStop | None = None
         self._stop_requested = False
@@ -259,6 +269,19 @@ class MassageController:
                                    self.scene)  # fmt: skip
         return float((np.asarray(force) + self.payload_mass * acc) @ self._normal)
 
+    def _reference_at(self, stamp: float | None, f_ctrl: float, given: bool) -> float:
+        """The desired force [N] the reading taken at ``stamp`` [s] is compared with: the
+        session's f_d at the sample's own time. The FT 300-S streams at 100 Hz, so a reading
+        is up to 10 ms old; against the f_d of now, a force that rises at 400 N/s would show
+        4 N of error the tissue never had, and the loop would chase it. A reference given
+        from outside (``f_d`` of :meth:`step`) or the approach's is used as it is."""
+        if given or stamp is None or not math.isfinite(stamp):
+            return f_ctrl
+        traj = self.session
+        ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
+        then = float(traj.f_d[ks])
+        return then if then > 0.0 else f_ctrl
+
     # ---------------------------------------------------------------------------- a period
     def step(self, obs: Observation, f_d: float | None = None) -> Command:
         """One control period: the command for the sample at ``obs.t``.
@@ -272,6 +295,7 @@ class MassageController:
         k = min(max(int(round(obs.t / period)), 0), traj.n_samples - 1)
         t = float(traj.t[k])
         q_ref, dq_ref = traj.q[k], traj.dq[k]
+        f_d_given = f_d is not None
         f_d = float(traj.f_d[k]) if f_d is None else float(f_d)
         phase = str(traj.phase[k])
         events: list[dict[str, Any]] = []
@@ -298,9 +322,10 @@ class MassageController:
             phi = 0.0
         elif active:
             if self._vibration:
-                vibration = self._vibrate(t, f_d, f_e, f_ctrl, events)
+                vibration = self._vibrate(k, t, f_d, f_e, f_ctrl, events)
             else:
-                self._x_c = ctrl.step(f_e, f_ctrl)
+                self._x_c = ctrl.step(f_e, self._reference_at(obs.wrist_stamp, f_ctrl,
+                                                              f_d_given))  # fmt: skip
             phi = hold.state.phi if self.vibrating else ctrl.state.phi
         else:
             if self.vibrating:
@@ -381,9 +406,11 @@ class MassageController:
         return None
 
     # ------------------------------------------------------------------------- the parts
-    def _vibrate(self, t: float, f_d: float, f_e: float, f_ctrl: float, events: list) -> Any:
+    def _vibrate(self, k: int, t: float, f_d: float, f_e: float, f_ctrl: float,
+                 events: list) -> Any:  # fmt: skip
         """Vibrate: the arm holds the mean force (the plan's f_d averaged over one
-        vibration period); the vibration module makes the oscillation."""
+        vibration period); the vibration module makes the oscillation, from the technique's
+        start, its stroke following the profile's envelope (``_strokes``)."""
         self._f_hist.append(f_e)
         self._fd_hist.append(f_ctrl)
         f_mean_d = float(np.mean(self._fd_hist))
@@ -391,9 +418,12 @@ class MassageController:
             # a 4x slower loop on the period-averaged force: the average's half-period
             # delay would make the normal loop ring
             self._x_c = self._hold.step(float(np.mean(self._f_hist)), f_mean_d)
-            return None
+            if self._strokes is None:
+                return None
+            return (True, self._vib_frequency, float(self._strokes[k]))
         self._x_c = self.admittance.step(f_e, f_mean_d)
-        on_target = f_d > 0 and f_mean_d >= 0.9 * self._plateau and f_e >= 0.95 * f_mean_d
+        on_target = (f_d > 0 and f_mean_d >= 0.9 * self._plateau and f_e >= 0.95 * f_mean_d
+                     and str(self.session.phase[k]) == "technique")  # fmt: skip
         self._reached = self._reached + 1 if on_target else 0
         if self._reached < 3:
             return None
@@ -402,7 +432,8 @@ class MassageController:
         self._hold.reset(offset=self._x_c)
         events.append({"t": t, "kind": "run", "cause": "vibration_on",
                        "values": {"force": f_e, "f_d": f_mean_d}})  # fmt: skip
-        return (True, self._vib_frequency, self.vibration_amplitude)
+        stroke = self.vibration_amplitude if self._strokes is None else float(self._strokes[k])
+        return (True, self._vib_frequency, stroke)
 
     def _joint_command(
         self, q_ref: np.ndarray, dq_ref: np.ndarray, offset: float, normal: np.ndarray,
@@ -557,6 +588,23 @@ def _return_time(traj: Trajectory) -> float:
             run = 0
     inner = gaps[1:] if len(gaps) > 1 else gaps
     return float(np.median(inner) * traj.period) if inner else 0.2
+
+
+def _vibration_strokes(session: Trajectory, tissue: Any, mean_force: float,
+                       window: int) -> np.ndarray:  # fmt: skip
+    """The vibration head's stroke [m] at each session sample: half the range of f_d over
+    the vibration period centred there (``window`` samples), over the tissue's tangent
+    stiffness at ``mean_force`` [N]; at most the joint's 2 mm and at least 0.05 mm."""
+    f = np.asarray(session.f_d, dtype=float)
+    pressed = np.flatnonzero(f > 0)
+    # out of contact (approach, retract) the force is the contact's nearest: a window at
+    # the technique's ends must not read the drop to 0 N as a vibration
+    f = np.interp(np.arange(f.size), pressed, f[pressed])
+    pad = np.pad(f, (window // 2, window - 1 - window // 2), mode="edge")
+    views = np.lib.stride_tricks.sliding_window_view(pad, window)
+    half_range = 0.5 * (views.max(axis=1) - views.min(axis=1))
+    stiffness = tissue.static_stiffness(tissue.depth_for_force(mean_force))
+    return np.clip(half_range / stiffness, 5e-5, VIBRATION_MAX_STROKE)
 
 
 __all__ = [

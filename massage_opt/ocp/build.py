@@ -146,6 +146,7 @@ class OCP:
             tpl.profile,
             period if period is not None else tpl.period,
             amplitude if amplitude is not None else tpl.amplitude,
+            tpl.knots,
         )
         self._write_parameters()
 
@@ -182,7 +183,8 @@ class OCP:
         """Take a solved feasibility OCP's period [s] and amplitude [m] as the template
         (without touching the solver's parameters)."""
         tpl = self.template
-        self.template = Template(self.problem, self.scene, tpl.profile, period, amplitude)
+        self.template = Template(self.problem, self.scene, tpl.profile, period, amplitude,
+                                 tpl.knots)  # fmt: skip
 
     def set_solver(self, solver: str) -> None:
         """Choose ``"ipopt"`` or ``"fatrop"`` (options from the problem's solver settings)."""
@@ -327,9 +329,9 @@ def build_ocp(
     t0 = time.perf_counter()
     frame_id(robot, problem.tool)  # UnknownFrame early, with the known frames
     if profile is None:
-        profile = fitted_profile(problem.technique)
-    template = Template(problem, scene, profile, period, amplitude)
+        profile = fitted_profile(problem.technique, problem.force.profile or None)
     N = int(knots if knots is not None else problem.solver.knots)
+    template = Template(problem, scene, profile, period, amplitude, N)
     n = robot.nq
     lim = robot.limits
     c = problem.constraints

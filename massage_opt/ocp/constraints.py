@@ -211,8 +211,10 @@ class SurfaceClearance(Constraint):
 
     @staticmethod
     def bounds(template: Any) -> np.ndarray:
-        """Per-sample lower bound [m] of the tool height above the skin."""
-        return np.where(template.contact, -template.depth_limit, 0.0)
+        """Per-sample lower bound [m] of the tool frame's height above the skin (raised by
+        the skin's rise under a flat tool's face, which indents the body first)."""
+        bound = np.where(template.contact, -template.depth_limit, 0.0)
+        return bound if template.sag is None else bound + template.sag
 
     def violation(self, samples: Samples) -> float:
         height = samples.p[:, 2] - self.scene.surface_height(samples.p[:, 0], samples.p[:, 1])

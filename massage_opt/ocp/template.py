@@ -10,14 +10,17 @@ of the OCP) and at a finer resolution by the independent check.
   rotating ``rotation`` about the body (X) axis, then return (a smaller ``amplitude``
   than the problem's scales the shift and rotation with it): a raised-cosine lift
   ``l(s) = (1 - cos 2 pi s) / 2`` so the cycle is smooth and periodic.
-- press (eq. 5): on the normal line through the target, at the indentation the nominal
-  tissue needs for f_d(t) (``Tissue.depth_for_force``; a feed-forward the admittance loop
+- press: on the normal line through the target, at the indentation the nominal tissue
+  needs for f_d(t) (``Tissue.depth_for_force``; a feed-forward the admittance loop
   corrects).
 - push (eq. 6): ``x = x0 + A sin(wt)`` along the body through the target, on the skin,
   at the nominal indentation for f_d(t), the tool z axis along the local inward normal.
-- vibrate: approach along the normal from ``hover`` above the skin, hold the
-  indentation of the mean force for ``hold_fraction`` of the cycle, retract (the hand's
-  vibration module makes the 7.49 Hz oscillation, not the arm).
+- vibrate: hold the indentation of the mean force on the target for the whole cycle (the
+  hand's vibration module makes the 7.49 Hz oscillation, not the arm; the session's
+  approach and retract bring the hand there and away).
+
+A flat tool (the palm) is placed shallower by the skin's rise under its face
+(:mod:`massage_opt.model.footprint`), which indents the body first.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import numpy as np
 
 from massage_opt._io import jsonable
 from massage_opt.model.body import Scene
+from massage_opt.model.footprint import sag
 from massage_opt.problem import Problem
 from massage_opt.techniques import get_technique
 
@@ -60,6 +64,7 @@ class CycleForce:
         window: tuple[float, float] | None = None,
         time_scale: float = 1.0,
         phase: float = 0.0,
+        harmonics: int | None = None,
     ) -> None:
         self.profile = profile
         self.period = float(period)
@@ -67,10 +72,27 @@ class CycleForce:
         self.window = window
         self.time_scale = float(time_scale)
         self.phase = float(phase)
+        self.harmonics = harmonics
         self.technique = getattr(profile, "technique", "")
+        self._series: np.ndarray | None = None
 
     def __call__(self, t: Any) -> np.ndarray:
-        """f_d [N] at times ``t`` [s] (wrapped into the cycle, shifted by its phase)."""
+        """f_d [N] at times ``t`` [s] (wrapped into the cycle, shifted by its phase); with
+        ``harmonics``, the profile's first harmonics of the cycle only: the force the
+        band-limited feed-forward can deliver (a push's 10 ms landing peak is not)."""
+        if self.harmonics is None:
+            return self._exact(t)
+        if self._series is None:
+            grid = np.arange(_GRID) / _GRID * self.period
+            self._series = np.fft.rfft(self._exact(grid))[: self.harmonics + 1] / _GRID
+        tt = np.asarray(t, dtype=float)
+        c, w = self._series, 2.0 * math.pi / self.period
+        out = np.full(tt.shape, c[0].real)
+        for j in range(1, len(c)):
+            out = out + 2.0 * (c[j].real * np.cos(j * w * tt) - c[j].imag * np.sin(j * w * tt))
+        return np.maximum(out, 0.0)
+
+    def _exact(self, t: Any) -> np.ndarray:
         tt = np.mod(np.asarray(t, dtype=float) - self.phase * self.period, self.period)
         if self.window is None:
             f = self.scale * np.asarray(self.profile(tt * self.time_scale), dtype=float)
@@ -91,6 +113,10 @@ class CycleForce:
             "window": list(self.window) if self.window else None,
             "time_scale": self.time_scale,
             "phase": self.phase,
+            "harmonics": self.harmonics,
+            "profile_variant": next(
+                (name for name, cls in get_technique(self.technique).profiles.items()
+                 if type(self.profile) is cls), None) if self.technique else None,  # fmt: skip
             "profile_period": float(getattr(self.profile, "period", 0.0)),
             "profile_params": jsonable(params),
         }
@@ -108,6 +134,9 @@ class TemplateSample:
         contact: Contact phase flag (K,) (indentation allowed there).
         depth_limit: Largest allowed indentation (K,) [m] (ISO/TS 15066 force limit of the
             region through the nominal tissue, capped by the tissue thickness).
+        sag: How far the skin rises above the tool's face within its footprint (K,) [m]
+            (:func:`massage_opt.model.footprint.sag`): the tool indents the body by the
+            frame's depth plus this. None: a point tool (0).
     """
 
     t: np.ndarray
@@ -116,6 +145,7 @@ class TemplateSample:
     f_d: np.ndarray
     contact: np.ndarray
     depth_limit: np.ndarray
+    sag: np.ndarray | None = None
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -148,10 +178,15 @@ class Template:
         profile: Any,
         period: float | None = None,
         amplitude: float | None = None,
+        knots: int | None = None,
     ) -> None:
         self.problem = problem
         self.scene = scene
         self.profile = profile
+        self.knots = int(knots if knots is not None else problem.solver.knots)
+        # a knot interval resolves a quarter of a harmonic's period at best: the
+        # feed-forward and f_d keep no more harmonics than the plan's knots can follow
+        self.harmonics = min(problem.motion.harmonics, max(1, self.knots // 4))
         self.period = float(period if period is not None else problem.timing.cycle_period)
         self.amplitude = float(amplitude if amplitude is not None else problem.motion.amplitude)
         target = scene.target(problem.target)
@@ -165,19 +200,28 @@ class Template:
     def _force(self) -> CycleForce:
         profile = self.profile
         p_period = float(getattr(profile, "period", self.period))
+        window = None
         if self.kind.vibration:
-            frac = self.problem.motion.hold_fraction
-            a = 0.5 * (1.0 - frac) * self.period
-            window: tuple[float, float] | None = (a, a + frac * self.period)
-            time_scale = 1.0  # the hand vibrates at its own rate; keep the profile's time
+            # the hand vibrates at its own rate: keep the profile's time, but hold a whole
+            # number of its envelopes per cycle (f_d is continuous from cycle to cycle)
+            envelopes = max(1, round(self.period / p_period))
+            time_scale = envelopes * p_period / self.period
         else:
-            window = None
             time_scale = p_period / self.period
-        probe = CycleForce(profile, self.period, 1.0, window, time_scale)
+        # the indentation is fed forward with the cycle's first motion.harmonics: f_d keeps
+        # the same ones (what the plan delivers and the loop is asked to track)
+        band = self.harmonics if self.kind.motion in _BAND_LIMITED else None
+        probe = CycleForce(profile, self.period, 1.0, window, time_scale, 0.0, band)
         fmax = float(np.max(probe(np.linspace(0.0, self.period, 2001))))
-        scale = self.problem.force.peak / fmax if fmax > 0 else 1.0
+        peak = self.problem.force.peak
+        scale = peak / fmax if peak is not None and fmax > 0 else 1.0
         return CycleForce(profile, self.period, scale, window, time_scale,
-                          self.problem.timing.phase)  # fmt: skip
+                          self.problem.timing.phase, band)  # fmt: skip
+
+    @property
+    def peak_force(self) -> float:
+        """The largest desired force of the cycle [N]."""
+        return float(np.max(self.force(np.linspace(0.0, self.period, 2001))))
 
     # ---- geometry ----------------------------------------------------------------------
     def sample(self, t: Any) -> TemplateSample:
@@ -186,11 +230,19 @@ class Template:
         tt = np.mod(t, self.period)
         local = self._local(tt)
         pos, z = _MOTIONS[self.kind.motion](self, local, local / self.period)
-        clearance = pos[:, 2] - self.scene.surface_height(pos[:, 0], pos[:, 1])
+        rise = self._sag(pos[:, 0], pos[:, 1]) if self.kind.motion in _SAGGED else np.zeros(
+            len(tt))  # fmt: skip
+        # the tool's lowest point is ``rise`` below the frame's height over the skin
+        clearance = pos[:, 2] - self.scene.surface_height(pos[:, 0], pos[:, 1]) - rise
         contact = clearance < self.problem.constraints.position_tolerance
         limits = np.array([self._depth_limit(px, py) for px, py in pos[:, :2]])
         f_d = np.where(contact, self.force(tt), 0.0)
-        return TemplateSample(tt, pos, z, f_d, contact, limits)
+        return TemplateSample(tt, pos, z, f_d, contact, limits, rise)
+
+    def _sag(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The skin's rise under the tool's face at skin points (x, y) [m] (module
+        :mod:`massage_opt.model.footprint`): the frame sits that much shallower."""
+        return sag(self.scene, self.problem.tool, x, y)
 
     def _local(self, tt: np.ndarray) -> np.ndarray:
         """The cycle's own time [s] at clock times ``tt`` [s] (its phase applied)."""
@@ -200,7 +252,7 @@ class Template:
         """The strike point (indented for the peak force), the inward tool axis, the body
         axis, the lift (raised cosine, 0 at the strike) at phases ``s`` and world up."""
         p0, n0 = np.asarray(self.target.position), np.asarray(self.target.normal)
-        depth = self.region.tissue.depth_for_force(self.problem.force.peak)
+        depth = self.region.tissue.depth_for_force(self.peak_force)
         lift = 0.5 * (1.0 - np.cos(2.0 * math.pi * s))
         axis = np.asarray(self.scene.body_axis, dtype=float)
         return p0 - n0 * depth, -n0, axis, lift, np.array([0.0, 0.0, 1.0])
@@ -219,6 +271,7 @@ class Template:
         p0, n0 = np.asarray(self.target.position), np.asarray(self.target.normal)
         tissue = self.region.tissue
         depth = self._band_limited(tt, lambda x, y, f: self._depth_at(x, y, f, tissue))
+        depth = depth - self._sag(p0[0], p0[1])
         return p0 - n0 * depth[:, None], np.tile(-n0, (len(tt), 1))
 
     def _sweep(self, tt: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -226,18 +279,17 @@ class Template:
         x, y = self._stroke_xy(tt)
         skin = np.stack([x, y, self.scene.surface_height(x, y)], axis=1)
         normal = self.scene.surface_normal(x, y)
-        depth = self._band_limited(tt, self._depth_at)
+        depth = self._band_limited(tt, self._depth_at)  # no sag: see _SAGGED
         return skin - normal * depth[:, None], -normal
 
     def _hold(self, tt: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vibrate: approach along the normal, hold the mean force's indentation, retract."""
-        m = self.problem.motion
+        """Vibrate: on the target along the normal, at the mean force's indentation, for the
+        whole cycle (the expert's hand never leaves the point; the session's approach and
+        retract bring it there and away)."""
         p0, n0 = np.asarray(self.target.position), np.asarray(self.target.normal)
         depth = self.region.tissue.depth_for_force(self.problem.force.mean)
-        ramp = 0.5 * (1.0 - m.hold_fraction)
-        down = _smoothstep(s / ramp) * _smoothstep((1.0 - s) / ramp)
-        height = m.hover - (m.hover + depth) * down
-        return p0 + n0 * height[:, None], np.tile(-n0, (len(tt), 1))
+        depth = depth - float(self._sag(p0[0], p0[1]))
+        return np.tile(p0 - n0 * depth, (len(tt), 1)), np.tile(-n0, (len(tt), 1))
 
     def reference_at_amplitude(self, t: np.ndarray, amplitude: Any) -> tuple[Any, Any] | None:
         """Template positions (3, K) [m] and tool z axes (3, K) at cycle times ``t`` [s] as
@@ -310,7 +362,7 @@ class Template:
             x, y = self._stroke_xy(grid)
             f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
             d = np.array([depth_of(xi, yi, fi) for xi, yi, fi in zip(x, y, f, strict=True)])
-            self._depth_series = np.fft.rfft(d)[: self.problem.motion.harmonics + 1] / _GRID
+            self._depth_series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
         c = self._depth_series
         w = 2.0 * math.pi / self.period
         out = np.full_like(tt, c[0].real)
@@ -339,5 +391,11 @@ class Template:
 _MOTIONS = {"strike": Template._strike, "normal": Template._normal, "sweep": Template._sweep,
             "hold": Template._hold}  # fmt: skip
 _SYMBOLIC = {"strike": Template._strike_symbolic, "sweep": Template._sweep_symbolic}
+#: The motions whose indentation is fed forward band-limited (``motion.harmonics``).
+_BAND_LIMITED = ("normal",)
+#: The motions whose feed-forward places a flat tool by the skin's rise under its face. Not
+#: the sweep yet: with it the push's loop went unstable in a first run (the pad's rim
+#: meets the hollow first and the deepest patch jumps along the rim as it slides).
+_SAGGED = ("normal", "hold")
 
 __all__ = ["CycleForce", "Template", "TemplateSample"]

@@ -79,10 +79,11 @@ def _rebuild_force(info: Any) -> CycleForce | None:
     if not info:
         return None
     try:
-        profile = force_profile(info["technique"], **info.get("profile_params", {}))
+        profile = force_profile(info["technique"], info.get("profile_variant"),
+                                **info.get("profile_params", {}))  # fmt: skip
         window = tuple(info["window"]) if info.get("window") else None
         return CycleForce(profile, info["period"], info["scale"], window, info["time_scale"],
-                          info.get("phase", 0.0))  # fmt: skip
+                          info.get("phase", 0.0), info.get("harmonics"))  # fmt: skip
     except Exception:  # the plan stays usable without its force model
         logger.warning("could not rebuild the force profile of the plan", exc_info=True)
         return None

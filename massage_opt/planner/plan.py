@@ -172,6 +172,19 @@ class Plan:
         """Cycle frequency [Hz]."""
         return 1.0 / self.period
 
+    def f_d_at(self, t: Any) -> np.ndarray:
+        """Desired force [N] at cycle times ``t`` [s]: the profile itself between two
+        knots in contact, the knots' ``f_d`` interpolated where the contact begins or ends
+        (the template decides contact at the knots)."""
+        t = np.asarray(t, dtype=float)
+        knots = np.asarray(self.t, dtype=float)
+        f = np.interp(t, knots, self.f_d)
+        if self.force is None:
+            return f
+        contact = np.asarray(self.contact, dtype=float)
+        inside = np.interp(t, knots, contact) >= 1.0 - 1e-12
+        return np.where(inside, self.force(t), f)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-serializable dict (arrays as nested lists)."""
         sol = self.solution

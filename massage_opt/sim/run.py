@@ -31,7 +31,6 @@ import pinocchio as pin
 
 from massage_opt.control.admittance import AdaptiveAdmittance
 from massage_opt.control.controller import (
-    VIBRATION_AMPLITUDE,
     Command,
     MassageController,
     Observation,
@@ -94,7 +93,7 @@ def simulate(
     physics_rate: float = 1000.0,
     gui: bool = False,
     seed: int = 0,
-    vibration_amplitude: float = VIBRATION_AMPLITUDE,
+    vibration_amplitude: float | None = None,
     patch_size: float | None = None,
     learn: bool | None = None,
     correction: str | StrikeCorrection | None = None,
@@ -117,7 +116,8 @@ def simulate(
         physics_rate: Physics rate [Hz] (>= 1000).
         gui: Show the PyBullet GUI.
         seed: Seed of the sensor noise.
-        vibration_amplitude: Stroke of the vibration head [m] (<= 2 mm).
+        vibration_amplitude: Stroke of the vibration head [m] (<= 2 mm); None: it follows
+            the desired force's envelope (:class:`~massage_opt.control.MassageController`).
         patch_size: Tissue grid spacing [m] (default: 3 cm for strokes, 4 cm otherwise).
         learn: Cycle-to-cycle learned feed-forward (default on for push).
         correction: The beat's strike correction, ``"depth"`` or ``"paper-eq4"``

@@ -240,6 +240,7 @@ class ArmHandle:
         self._vib_on = False
         self._vib_frequency = VIBRATION_FREQUENCY
         self._vib_amplitude = VIBRATION_AMPLITUDE
+        self._vib_amp_from, self._vib_amp_t0 = VIBRATION_AMPLITUDE, -math.inf
         self._vib_t0 = 0.0
         self._vib_off_at: float | None = None  # start of the fade-out [s] (None: no fade)
 
@@ -369,12 +370,16 @@ class ArmHandle:
         """Switch the vibration module on/off; frequency [Hz], amplitude [m] (<= 2 mm)."""
         if frequency is not None:
             self._vib_frequency = positive("frequency", frequency)
+        t = self._world.t
         if amplitude is not None:
             a = positive("amplitude", amplitude)
             if a > 0.002:
                 raise InvalidInput("amplitude", amplitude, "<= 0.002 m (vibration_joint range)")
+            # a new stroke is reached over one control period, not in one physics step:
+            # a step in the head's target is an impulse the wrist sensor reads
+            self._vib_amp_from = self._amplitude(t)
+            self._vib_amp_t0 = t
             self._vib_amplitude = a
-        t = self._world.t
         if on and not self._vib_on:
             if self._vib_off_at is None or self._fade(t) <= 0.0:
                 self._vib_t0 = t  # a fresh start (a fade in progress keeps its phase)
@@ -399,6 +404,14 @@ class ArmHandle:
         s = (t - self._vib_off_at) * self._vib_frequency
         return 0.5 * (1.0 + math.cos(math.pi * s)) if s < 1.0 else 0.0
 
+    def _amplitude(self, t: float) -> float:
+        """The head's stroke [m] at time ``t`` [s]: linear over one control period from
+        the previous stroke to the last one asked for."""
+        s = (t - self._vib_amp_t0) / self._world.control_period
+        if s >= 1.0:
+            return self._vib_amplitude
+        return self._vib_amp_from + max(s, 0.0) * (self._vib_amplitude - self._vib_amp_from)
+
     def _vibration_target(self, t: float) -> tuple[float, float]:
         """Vibration joint target position [m] and velocity [m/s] at time ``t`` [s]."""
         fade = self._fade(t)
@@ -406,9 +419,12 @@ class ArmHandle:
             return 0.0, 0.0
         w = 2 * math.pi * self._vib_frequency
         tv = t - self._vib_t0
-        a = self._vib_amplitude
+        a = self._amplitude(t)
         target = fade * a * math.sin(w * tv)
         rate = fade * a * w * math.cos(w * tv)
+        ramp = self._world.control_period
+        if t - self._vib_amp_t0 < ramp:  # d(stroke)/dt of the ramp to a new stroke
+            rate += fade * (self._vib_amplitude - self._vib_amp_from) / ramp * math.sin(w * tv)
         if not self._vib_on:  # d(fade)/dt of the raised cosine
             assert self._vib_off_at is not None  # off with fade > 0: fading out since then
             s = (t - self._vib_off_at) * self._vib_frequency

@@ -15,14 +15,16 @@ from massage_opt.techniques.base import ForceProfile
 from massage_opt.techniques.beat import BeatProfile
 from massage_opt.techniques.fit import (
     PROFILE_CLASSES,
+    VARIANT_CLASSES,
     ProfileFit,
     fit_profile,
     load_fitted,
     profile_class,
 )
-from massage_opt.techniques.press import PressProfile
+from massage_opt.techniques.press import PressPlateauProfile, PressProfile
 from massage_opt.techniques.push import PushProfile
 from massage_opt.techniques.technique import (
+    DEFAULT_PROFILE,
     TECHNIQUE_REGISTRY,
     TECHNIQUES,
     Technique,
@@ -31,25 +33,35 @@ from massage_opt.techniques.technique import (
 from massage_opt.techniques.vibrate import VibrateProfile
 
 
-def force_profile(technique: str, **params: Any) -> ForceProfile:
-    """A profile of ``technique``: the Table I fit with ``params`` overriding its values
-    (names and units in the class's ``PARAM_UNITS``)."""
-    base = fitted_profile(technique).params
-    return profile_class(technique).from_params({**base, **params})
+def force_profile(technique: str, variant: str | None = None, **params: Any) -> ForceProfile:
+    """A profile of ``technique`` (its ``variant``, default the fitted shape): the Table I
+    fit with ``params`` overriding its values (names and units in ``PARAM_UNITS``)."""
+    base = fitted_profile(technique, variant).params
+    return profile_class(technique, variant).from_params({**base, **params})
 
 
-def fitted_profile(technique: str) -> ForceProfile:
-    """The profile of ``technique`` fitted to Table I (fast: loaded once, then cached)."""
-    profile_class(technique)  # UnknownTechnique for a bad name
-    return _fitted()[technique]
+def fitted_profile(technique: str, variant: str | None = None) -> ForceProfile:
+    """The profile of ``technique`` fitted to Table I (fast: loaded once, then cached);
+    ``variant`` names an alternative shape (the press's ``"paper-eq5"``)."""
+    profile_class(technique, variant)  # UnknownTechnique / UnknownName for a bad name
+    fitted = _fitted()
+    return fitted[f"{technique}/{variant}" if variant and variant != DEFAULT_PROFILE
+                  else technique]  # fmt: skip
+
+
+def _keys() -> set[str]:
+    return set(TECHNIQUES) | {f"{k}/{v}" for k, named in VARIANT_CLASSES.items() for v in named}
 
 
 @lru_cache(maxsize=1)
 def _fitted() -> dict[str, ForceProfile]:
     shipped = load_fitted()
-    if shipped is not None and set(shipped) == set(TECHNIQUES):
+    if shipped is not None and set(shipped) == _keys():
         return shipped
-    return {k: fit_profile(k).profile for k in TECHNIQUES}
+    out = {k: fit_profile(k).profile for k in TECHNIQUES}
+    for k, named in VARIANT_CLASSES.items():
+        out.update({f"{k}/{v}": fit_profile(k, variant=v).profile for v in named})
+    return out
 
 
 __all__ = [
@@ -59,6 +71,7 @@ __all__ = [
     "Technique",
     "BeatProfile",
     "ForceProfile",
+    "PressPlateauProfile",
     "PressProfile",
     "ProfileFit",
     "PushProfile",

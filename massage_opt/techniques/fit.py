@@ -32,7 +32,7 @@ from massage_opt.analysis.features import FEATURE_NAMES, Features
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.techniques.base import ForceProfile
-from massage_opt.techniques.technique import TECHNIQUE_REGISTRY
+from massage_opt.techniques.technique import TECHNIQUE_REGISTRY, get_technique
 
 logger = logging.getLogger(__name__)
 
@@ -48,6 +48,9 @@ CHECK_CYCLES = 20.0
 #: Another harmonic may reach this fraction of the nominal one before the fit is penalized.
 DOMINANCE_MARGIN = 0.9
 DOMINANCE_WEIGHT = 10.0
+#: Share of its tolerance a fitted cell may use before it costs OVER_WEIGHT more per unit.
+FIT_MARGIN = 0.75
+OVER_WEIGHT = 10.0
 
 
 @dataclass(frozen=True)
@@ -90,12 +93,17 @@ class ProfileFit:
     solve_time: float
 
 
-def profile_class(technique: str) -> type[ForceProfile]:
-    """The profile class of ``technique``."""
-    try:
-        return PROFILE_CLASSES[technique]
-    except (KeyError, TypeError):
-        raise UnknownTechnique(str(technique), PROFILE_CLASSES) from None
+#: The named alternative profiles, ``{technique: {variant: class}}`` (the press's eq. 5).
+VARIANT_CLASSES: Mapping[str, Mapping[str, type[ForceProfile]]] = {
+    name: t.variants for name, t in TECHNIQUE_REGISTRY.items() if t.variants
+}
+
+
+def profile_class(technique: str, variant: str | None = None) -> type[ForceProfile]:
+    """The profile class of ``technique``: its default, or the alternative ``variant``."""
+    if technique not in PROFILE_CLASSES:
+        raise UnknownTechnique(str(technique), PROFILE_CLASSES)
+    return get_technique(technique).profile_class(variant)
 
 
 def fit_profile(
@@ -104,6 +112,7 @@ def fit_profile(
     rule: ToleranceRule = DEFAULT_RULE,
     *,
     initial: ForceProfile | None = None,
+    variant: str | None = None,
 ) -> ProfileFit:
     """Fit the profile of ``technique`` to the features ``target``.
 
@@ -113,11 +122,13 @@ def fit_profile(
             technique's Table I row.
         rule: Tolerance rule that scales the residuals and judges the result.
         initial: Start point (default: the class defaults, i.e. near the Table I fit).
+        variant: An alternative profile of the technique (e.g. the press's
+            ``"paper-eq5"``); default its fitted shape.
 
     Returns:
         The :class:`ProfileFit` with the profile and its diagnostics.
     """
-    cls = profile_class(technique)
+    cls = type(initial) if initial is not None else profile_class(technique, variant)
     is_expert = target is None
     row = EXPERT[technique] if is_expert else target
     want = compare({technique: row}, {technique: row}, rule)  # validates the row
@@ -146,7 +157,11 @@ def fit_profile(
         # The frequency cell is the spectrum's largest peak: keep the nominal frequency
         # ahead of every other harmonic (by DOMINANCE_MARGIN) or the peak jumps.
         jump = max(0.0, profile.harmonic_ratio() - DOMINANCE_MARGIN) * DOMINANCE_WEIGHT
-        return np.append((np.array([m[f] for f in cls.FIT_FEATURES]) - goal) / scale, jump)
+        r = (np.array([m[f] for f in cls.FIT_FEATURES]) - goal) / scale
+        # Least squares alone may leave one cell outside its tolerance to pull the others
+        # to the centre (the press: skew against max); beyond FIT_MARGIN a cell costs more.
+        over = OVER_WEIGHT * np.maximum(np.abs(r) - FIT_MARGIN, 0.0)
+        return np.concatenate([r, over, [jump]])
 
     start = time.perf_counter()
     result = optimize.least_squares(
@@ -174,7 +189,10 @@ def fit_profile(
         target=target_values,
         achieved=achieved,
         comparison=comparison,
-        residuals={f: float(r) for f, r in zip(cls.FIT_FEATURES, result.fun[:-1], strict=True)},
+        residuals={
+            f: float(r)
+            for f, r in zip(cls.FIT_FEATURES, result.fun[: len(cls.FIT_FEATURES)], strict=True)
+        },
         harmonic_ratio=profile.harmonic_ratio(),
         unmatched=dict(cls.EXPERT_UNMATCHED) if is_expert else {},
         success=bool(result.success),
@@ -187,14 +205,18 @@ def fit_profile(
 
 
 def load_fitted(path: Path = FITTED_JSON) -> dict[str, ForceProfile] | None:
-    """The shipped Table I fits, or None when the file is missing or was made from another
-    table or another set of parameters."""
+    """The shipped Table I fits, ``{technique: profile}`` and ``{"technique/variant":
+    profile}`` for the alternatives, or None when the file is missing or was made from
+    another table or another set of parameters."""
     try:
         data = json.loads(Path(path).read_text())
         if data.get("table") != {k: EXPERT[k].to_dict() for k in PROFILE_CLASSES}:
             logger.warning("%s was fitted to another table; refitting", path)
             return None
-        return {k: profile_class(k).from_params(v) for k, v in data["profiles"].items()}
+        out = {k: profile_class(k).from_params(v) for k, v in data["profiles"].items()}
+        for k, named in data.get("variants", {}).items():
+            out.update({f"{k}/{v}": profile_class(k, v).from_params(p) for v, p in named.items()})
+        return out
     except (OSError, ValueError, KeyError, TypeError) as exc:
         logger.info("no usable fitted profiles in %s (%s); fitting", path, exc)
         return None
@@ -203,6 +225,9 @@ def load_fitted(path: Path = FITTED_JSON) -> dict[str, ForceProfile] | None:
 def write_fitted(path: Path = FITTED_JSON) -> dict[str, ProfileFit]:
     """Fit the four profiles to Table I and write them to ``path`` atomically."""
     fits = {k: fit_profile(k) for k in PROFILE_CLASSES}
+    variants = {
+        k: {v: fit_profile(k, variant=v) for v in named} for k, named in VARIANT_CLASSES.items()
+    }
     data = {
         "generated_by": "python -m massage_opt.techniques.fit",
         "reference": EXPERT["beat"].source,
@@ -210,6 +235,17 @@ def write_fitted(path: Path = FITTED_JSON) -> dict[str, ProfileFit]:
         "units": {k: dict(profile_class(k).PARAM_UNITS) for k in PROFILE_CLASSES},
         "profiles": {k: fit.profile.params for k, fit in fits.items()},
         "score": {k: f"{fit.comparison.score}/{fit.comparison.total}" for k, fit in fits.items()},
+        "variants": {
+            k: {v: fit.profile.params for v, fit in named.items()} for k, named in variants.items()
+        },
+        "variant_units": {
+            k: {v: dict(fit.profile.PARAM_UNITS) for v, fit in named.items()}
+            for k, named in variants.items()
+        },
+        "variant_score": {
+            k: {v: f"{fit.comparison.score}/{fit.comparison.total}" for v, fit in named.items()}
+            for k, named in variants.items()
+        },
     }
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
     return fits
@@ -230,6 +266,7 @@ __all__ = [
     "FITTED_JSON",
     "PROFILE_CLASSES",
     "ProfileFit",
+    "VARIANT_CLASSES",
     "fit_profile",
     "load_fitted",
     "profile_class",

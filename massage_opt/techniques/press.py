@@ -1,4 +1,22 @@
-"""Press (an fa): the paper's eq. 5, a sine whose peak is held 3 s and trough 1 s.
+"""Press (an fa): two desired-force shapes, the plateau fitted to Table I (the default) and
+the paper's eq. 5 (``profile = "paper-eq5"`` in a problem file).
+
+Plateau (:class:`PressPlateauProfile`). The expert's row says the hand rests lightly most of
+the time and presses hard only briefly: mean 15.64 N is close to the min 8.20 N, far below
+the max 42.59 N. With min, mean and std fixed, the skewness of any signal is at least
+``1/d - d`` with ``d = (mean - min) / std`` (the two-point distribution is the extreme), i.e.
+-0.22 for Table I, so a shape reaches its -0.62 (tolerance 0.5) only if it spends its time
+near two levels: a light rest and a press plateau. The max is a short press spike at the end
+of the plateau. One period::
+
+    rest at ``low`` | raised-cosine ramp (``ramp`` s) | plateau at ``plateau``,
+    ending in a raised-cosine spike to ``peak`` (``spike`` s wide) | ramp back to ``low``
+
+The fit sets ``low``, ``plateau``, ``peak``, the rest's share of the period and the spike
+width (at least :attr:`PressPlateauProfile.MIN_SPIKE`, a spike the arm can follow) to the six
+moments of Table I; all seven cells pass (``python -m massage_opt.techniques.fit``).
+
+Eq. 5 (:class:`PressProfile`): a sine whose peak is held 3 s and trough 1 s.
 
 Shape (eq. 5, shifted to the expert's force range)::
 
@@ -36,7 +54,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from massage_opt.techniques.base import ForceProfile, check_params
+from massage_opt.techniques.base import ForceProfile, check_params, rise
 
 
 @dataclass(frozen=True)
@@ -117,4 +135,81 @@ class PressProfile(ForceProfile):
         return self.offset + self.amplitude * s
 
 
-__all__ = ["PressProfile"]
+@dataclass(frozen=True)
+class PressPlateauProfile(ForceProfile):
+    """Rest, plateau and a short spike (module docstring): the press fitted to Table I.
+
+    Attributes:
+        low: Resting force [N].
+        plateau: Pressing force [N].
+        peak: Top of the spike at the end of the plateau [N].
+        period: Cycle period [s].
+        rest_fraction: Share of the period held at ``low`` [-].
+        ramp: Duration of each raised-cosine change between ``low`` and ``plateau`` [s].
+        spike: Width of the raised-cosine spike [s].
+    """
+
+    low: float = 7.5
+    plateau: float = 21.2
+    peak: float = 39.7
+    period: float = 7.142857
+    rest_fraction: float = 0.32
+    ramp: float = 0.8
+    spike: float = 0.3
+
+    technique: ClassVar[str] = "press"
+    PARAM_UNITS: ClassVar = MappingProxyType(
+        {"low": "N", "plateau": "N", "peak": "N", "period": "s", "rest_fraction": "-",
+         "ramp": "s", "spike": "s"}  # fmt: skip
+    )
+    FREE: ClassVar = ("low", "plateau", "peak", "rest_fraction", "spike")
+    #: The spike is at least MIN_SPIKE wide: narrower ones fit Table I better (less time
+    #: above the mean) but ask the arm for a force step it cannot follow.
+    MIN_SPIKE: ClassVar[float] = 0.25
+    BOUNDS: ClassVar = MappingProxyType(
+        {"low": (0.0, 300.0), "plateau": (0.0, 300.0), "peak": (0.0, 300.0),
+         "rest_fraction": (0.05, 0.8), "spike": (MIN_SPIKE, 2.0)}  # fmt: skip
+    )
+    FIT_FEATURES: ClassVar = ("max", "min", "mean", "std", "skew", "kurtosis")
+
+    def __post_init__(self) -> None:
+        check_params(
+            self,
+            low=(self.low >= 0, "a resting force >= 0 [N]"),
+            plateau=(self.plateau >= self.low, f"a plateau >= low ({self.low} N)"),
+            peak=(self.peak >= self.plateau, f"a peak >= plateau ({self.plateau} N)"),
+            ramp=(self.ramp > 0, "a ramp time > 0 [s]"),
+            spike=(self.spike > 0, "a spike width > 0 [s]"),
+            rest_fraction=(0 < self.rest_fraction < 1, "a share of the period in (0, 1)"),
+            period=(
+                self._plateau_time() >= 0.5 * self.spike,
+                "a period long enough for the rest, two ramps and half the spike [s]",
+            ),
+        )
+
+    def _plateau_time(self) -> float:
+        return self.period * (1.0 - self.rest_fraction) - 2.0 * self.ramp
+
+    @property
+    def frequency(self) -> float:
+        return 1.0 / self.period
+
+    @classmethod
+    def period_params(cls, frequency: float) -> dict[str, float]:
+        return {"period": 1.0 / float(frequency)}
+
+    def _force(self, u: np.ndarray) -> np.ndarray:
+        t_up = self.rest_fraction * self.period  # the rest ends, the ramp up starts
+        t_down = t_up + self.ramp + self._plateau_time()  # the ramp down starts
+        level = np.where(
+            u < t_down,
+            self.low + (self.plateau - self.low) * rise((u - t_up) / self.ramp),
+            self.plateau + (self.low - self.plateau) * rise((u - t_down) / self.ramp),
+        )
+        # the spike ends where the release begins: the hand lets go from the hardest press
+        centre = t_down - 0.5 * self.spike
+        bump = rise(1.0 - np.abs(u - centre) / (0.5 * self.spike))
+        return level + (self.peak - self.plateau) * bump
+
+
+__all__ = ["PressPlateauProfile", "PressProfile"]

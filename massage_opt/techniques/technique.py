@@ -8,12 +8,14 @@ with the profiles of this package (:attr:`Technique.profile`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 
-from massage_opt.errors import UnknownTechnique
+from massage_opt.errors import UnknownName, UnknownTechnique
 from massage_opt.techniques.base import ForceProfile
 from massage_opt.techniques.beat import BeatProfile
-from massage_opt.techniques.press import PressProfile
+from massage_opt.techniques.press import PressPlateauProfile, PressProfile
 from massage_opt.techniques.push import PushProfile
 from massage_opt.techniques.vibrate import VibrateProfile
 
@@ -24,7 +26,9 @@ class Technique:
 
     Attributes:
         name: Its name in problem files and tables.
-        profile: Its desired-force profile class.
+        profile: Its default desired-force profile class (fitted to Table I).
+        variants: Other profile classes by name (``[force] profile = NAME`` in a problem
+            file), e.g. the press's ``"paper-eq5"``; the default is ``"fitted"``.
         motion: The motion template: ``"strike"`` (lift and return, the beat),
             ``"normal"`` (along the normal at the target, the press), ``"sweep"`` (along the
             body on the skin, the push) or ``"hold"`` (approach, hold, retract: vibrate).
@@ -50,6 +54,26 @@ class Technique:
     vibration: bool = False
     learn: bool = False
     alternate: bool = False
+    variants: Mapping[str, type[ForceProfile]] = field(
+        default_factory=lambda: MappingProxyType({})
+    )
+
+    @property
+    def profiles(self) -> dict[str, type[ForceProfile]]:
+        """Every profile class by name, the default (``"fitted"``) first."""
+        return {DEFAULT_PROFILE: self.profile, **self.variants}
+
+    def profile_class(self, variant: str | None = None) -> type[ForceProfile]:
+        """The profile class called ``variant`` (None: the default); UnknownName if none."""
+        profiles = self.profiles
+        try:
+            return profiles[variant or DEFAULT_PROFILE]
+        except (KeyError, TypeError):
+            raise UnknownName(f"{self.name} profile", variant, tuple(profiles)) from None
+
+
+#: Name of each technique's default profile (the shape fitted to Table I).
+DEFAULT_PROFILE = "fitted"
 
 
 #: Every technique by name, in the order of the seed paper's tables.
@@ -58,7 +82,8 @@ TECHNIQUE_REGISTRY: dict[str, Technique] = {
     for t in (
         Technique("beat", BeatProfile, "strike", stroke=True, position_mode=True,
                   alternate=True),
-        Technique("press", PressProfile, "normal"),
+        Technique("press", PressPlateauProfile, "normal",
+                  variants=MappingProxyType({"paper-eq5": PressProfile})),
         Technique("push", PushProfile, "sweep", stroke=True, learn=True),
         Technique("vibrate", VibrateProfile, "hold", vibration=True),
     )
@@ -74,4 +99,4 @@ def get_technique(name: str) -> Technique:
         raise UnknownTechnique(str(name), TECHNIQUE_REGISTRY) from None
 
 
-__all__ = ["TECHNIQUES", "TECHNIQUE_REGISTRY", "Technique", "get_technique"]
+__all__ = ["DEFAULT_PROFILE", "TECHNIQUES", "TECHNIQUE_REGISTRY", "Technique", "get_technique"]

@@ -16,30 +16,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from massage_opt.errors import InvalidInput
-from massage_opt.timing.trajectory import Trajectory, concatenate
-
-
-def hold(q: np.ndarray, like: Trajectory, samples: int | None = None,
-         phase: str = "idle") -> Trajectory:  # fmt: skip
-    """Joint positions ``q`` [rad] held at rest for ``samples`` control periods (default:
-    as long as ``like``), at ``like``'s period and joints (an idle arm's trajectory)."""
-    samples = like.n_samples if samples is None else int(samples)
-    n = like.n_joints
-    return Trajectory(
-        t=np.arange(samples) * like.period,
-        q=np.tile(q, (samples, 1)),
-        dq=np.zeros((samples, n)),
-        ddq=np.zeros((samples, n)),
-        f_d=np.zeros(samples),
-        phase=np.array([phase] * samples, dtype=object),
-        period=like.period,
-        joint_names=like.joint_names,
-        meta={},
-        info=like.info,
-    )
+from massage_opt.timing.trajectory import Trajectory, concatenate, hold
 
 
 def _cycle_clock(s: Trajectory) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, cast
 
@@ -10,6 +11,7 @@ import numpy as np
 from massage_opt._validate import finite_array
 from massage_opt.errors import InvalidInput
 from massage_opt.planner.plan import Plan, PlanInfo
+from massage_opt.techniques import TECHNIQUE_REGISTRY
 
 # Consecutive waypoints closer than this [rad] count as the same point for chord length.
 _SAME_POINT = 1e-12
@@ -37,6 +39,10 @@ class JointPath:
         meta: JSON-serializable diagnostics carried into the trajectory.
         info: What the path is for (the plan's :class:`PlanInfo`), carried into the
             trajectory; None for a bare path.
+        force_of: Desired force [N] at plan times [s] of a timed plan, exact between the
+            knots (a plan's :meth:`~massage_opt.planner.plan.Plan.f_d_at`: a 0.25 s force
+            spike is 3 knots wide, their linear interpolation would clip it); None: ``f_d``
+            interpolated.
     """
 
     q: np.ndarray
@@ -49,6 +55,7 @@ class JointPath:
     joint_names: tuple[str, ...] = ()
     meta: dict = field(default_factory=dict)
     info: PlanInfo | None = None
+    force_of: Callable[[np.ndarray], np.ndarray] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         q = finite_array("q", self.q, (None, None))
@@ -149,6 +156,28 @@ class JointPath:
         return np.interp(s, cast(np.ndarray, self.s), self.f_d)
 
 
+    def force_at(self, t: np.ndarray) -> np.ndarray:
+        """Desired force [N] at plan times ``t`` [s] of a timed path (exact with
+        ``force_of``, else the knots' ``f_d`` interpolated)."""
+        t = np.asarray(t, dtype=float)
+        if self.force_of is not None:
+            return np.asarray(self.force_of(t), dtype=float)
+        if self.f_d is None or self.t is None:
+            return np.zeros_like(t)
+        return np.interp(t, self.t, self.f_d)
+
+
+def _exact_force(plan: Plan) -> bool:
+    """Whether a trajectory samples the plan's desired force itself between the knots:
+    yes, but for a stroke, whose profile has 10 ms landing features no stroke plan follows
+    (the knots' values keep them as the plan resolved them; sampled exactly, the loop
+    chased them: push tracking 5.6 N RMS -> 17 N in a trial)."""
+    if plan.force is None:
+        return False
+    kind = TECHNIQUE_REGISTRY.get(plan.technique)
+    return kind is None or not kind.stroke
+
+
 def as_path(path_or_plan: Any, n: int | None = None) -> JointPath:
     """Return ``path_or_plan`` as a :class:`JointPath`.
 
@@ -172,6 +201,7 @@ def as_path(path_or_plan: Any, n: int | None = None) -> JointPath:
         path = JointPath(
             q=plan.q, f_d=plan.f_d, t=plan.t, dq=plan.dq, ddq=plan.ddq, jerk=plan.jerk,
             joint_names=plan.joint_names, meta=dict(plan.meta), info=plan.info,
+            force_of=plan.f_d_at if _exact_force(plan) else None,
         )  # fmt: skip
     elif hasattr(path_or_plan, "q"):
         obj = path_or_plan

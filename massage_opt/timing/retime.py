@@ -197,7 +197,7 @@ def _track_plan(path: JointPath, limits, period, duration, phase, names, meta) -
     tau = np.minimum(np.arange(k + 1) * period * c, span)
     q, dq, ddq = reference(path, tau)
     dq, ddq = dq * c, ddq * c**2
-    f_d = np.interp(tau, t_knots, path.f_d) if path.f_d is not None else np.zeros(k + 1)
+    f_d = path.force_at(tau + t_plan[0])
     if path.jerk is not None and abs(c - 1.0) <= 1e-12 and _within(q, dq, ddq, limits, period):
         # an OCP's plan at its own timing is already a jerk-limited motion: its exact
         # samples are the trajectory (following them with Ruckig only risks a lag where

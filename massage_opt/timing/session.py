@@ -10,6 +10,7 @@ speed limit (0.25 m/s within 5 cm of the skin, ISO 10218-1 §5.6, the limit
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -26,14 +27,19 @@ from massage_opt.timing.near_body import (
 )
 from massage_opt.timing.retime import CHECK_TOL
 from massage_opt.timing.ruckig_retime import JointState, point_to_point
-from massage_opt.timing.trajectory import Trajectory, concatenate, validate_period
+from massage_opt.timing.trajectory import Trajectory, concatenate, hold, validate_period
 
 log = logging.getLogger(__name__)
 
 # States closer than this (q [rad], dq [rad/s], ddq [rad/s^2]) chain without a transition.
 _CHAIN_TOL = 1e-9
+# Joint speeds within this of the cycle's slowest [rad/s] count as at rest for the dwell.
+_STILL = 1e-3
 # Clearance of the standoff pose above the skin [m]: 1 cm outside the near-body zone.
 STANDOFF = 0.06
+#: Rest on the body before a force-controlled technique [s]: the admittance loop settles
+#: the first contact (about 3 time constants b/k of the loop on the lumbar tissue).
+CONTACT_DWELL = 1.5
 
 
 def session(
@@ -53,6 +59,7 @@ def session(
     near_speed: float = NEAR_BODY_SPEED,
     near_distance: float = NEAR_BODY_DISTANCE,
     speed_margin: float = 0.1,
+    dwell: float = 0.0,
 ) -> Trajectory:
     """Join an approach, ``n_cycles`` repetitions of a technique cycle and a retract into
     one trajectory (Ruckig, jerk-limited moves).
@@ -102,6 +109,11 @@ def session(
         near_speed: Tool speed limit near the body [m/s] (safety's ``max_tool_speed``).
         near_distance: Clearance below which the tool is near the body [m].
         speed_margin: Fraction of ``near_speed`` kept as margin by the slow moves [-].
+        dwell: Time [s] the tool rests on the body before the technique (phase
+            ``"contact"``, at the force the cycle starts with), so that the force loop
+            settles the contact first. Only for a periodic cycle with contact: it is
+            started at its contact sample of least joint speed, the approach ends there
+            at rest, and a short move joins the rest to the cycle's state. 0: no dwell.
 
     Returns:
         A :class:`Trajectory` with phases ``approach``, the cycle's labels (repeated),
@@ -158,10 +170,15 @@ def session(
     rest = JointState(home, np.zeros(limits.n), np.zeros(limits.n))
     rest_end = JointState(end, np.zeros(limits.n), np.zeros(limits.n))
 
+    lead_in: list[Trajectory] = []
+    if dwell > 0 and periodic and np.any(cycle.f_d > 0):
+        cycle, first, last, lead_in = _contact_dwell(cycle, moves, period, dwell)
+    # the approach ends where the lead-in starts: at rest in contact, or in the cycle
+    arrive = JointState(first.q, np.zeros(limits.n), np.zeros(limits.n)) if lead_in else first
     near_info: dict[str, Any] | None = None
     transition = None
     if frame is None:
-        approach = point_to_point(rest, first, moves, period, phase="approach")
+        approach = point_to_point(rest, arrive, moves, period, phase="approach")
         retract = point_to_point(last, rest_end, moves, period, phase="retract")
         if not periodic and n_cycles > 1:
             transition = point_to_point(
@@ -171,10 +188,10 @@ def session(
         slow = near_speed * (1.0 - speed_margin)
         legs = _NearBody(frame, moves, period, standoff, slow, near_distance)
         approach, retract, transition, moves_info = legs.session_moves(
-            first, last, rest, rest_end, periodic, n_cycles
+            arrive, last, rest, rest_end, periodic, n_cycles
         )
         start = 0
-        if periodic and not moves_info["ok"]:
+        if periodic and not moves_info["ok"] and not lead_in:
             # The cycle's first state forces a fast tool near the skin (a beat starts at
             # the strike's bottom with nearly full joint acceleration: reaching it takes
             # ~0.3 m/s however slow the rest is). A periodic cycle may start anywhere:
@@ -206,7 +223,7 @@ def session(
                 "start or end state forces it (meta['session']['near_body'] has the peaks)",
                 slow,
             )
-    parts = [approach]
+    parts = [approach, *lead_in]
     for i in range(int(n_cycles)):
         if i and transition is not None:
             parts.append(transition)
@@ -221,6 +238,7 @@ def session(
             "cycle_duration": cycle.duration,
             "transition_duration": transition.duration if transition is not None else 0.0,
             "retract_duration": retract.duration,
+            "dwell_duration": sum(p.duration for p in lead_in) + period * bool(lead_in),
             "home": home.tolist(),
         },
     }
@@ -233,6 +251,34 @@ def session(
         out.meta["session"]["check"] = result.summary()
         result.raise_if_failed()
     return out
+
+
+def _contact_dwell(
+    cycle: Trajectory, moves: JointLimits, period: float, dwell: float
+) -> tuple[Trajectory, JointState, JointState, list[Trajectory]]:
+    """The cycle started at a slowest contact sample, its first and last states, and the
+    lead-in: a rest of ``dwell`` [s] in contact at the first sample's force, then (if the
+    cycle starts moving) a Ruckig move from that rest into the cycle's first state."""
+    contact = np.flatnonzero(cycle.f_d[:-1] > 0)
+    speed = np.linalg.norm(cycle.dq[contact], axis=1)
+    # of the slowest samples, the one whose force is nearest the cycle's mean: the loop
+    # that settles it then starts the technique where its average will be (a held
+    # vibration's hold loop)
+    still = contact[speed <= float(np.min(speed)) + _STILL]
+    mean = float(np.mean(cycle.f_d[contact]))
+    start = int(still[np.argmin(np.abs(cycle.f_d[still] - mean))])
+    if start:
+        cycle = _rotate(cycle, start)
+    first = JointState(cycle.q[0], cycle.dq[0], cycle.ddq[0])
+    last = JointState(cycle.q[-1], cycle.dq[-1], cycle.ddq[-1])
+    force = float(cycle.f_d[0])
+    rest = hold(cycle.q[0], cycle, max(int(round(dwell / period)), 1) + 1, "contact", force)
+    parts = [rest]
+    if max(float(np.max(np.abs(first.dq))), float(np.max(np.abs(first.ddq)))) > _CHAIN_TOL:
+        still = JointState(cycle.q[0], np.zeros(cycle.n_joints), np.zeros(cycle.n_joints))
+        move = point_to_point(still, first, moves, period, phase="contact")
+        parts.append(replace(move, f_d=np.full(move.n_samples, force)))
+    return cycle, first, last, [concatenate(parts)] if len(parts) > 1 else parts
 
 
 def _tool_frame(robot: Any, scene: Any, tool: str | None, cycle: Trajectory) -> ToolOnBody:
@@ -362,4 +408,4 @@ class _NearBody:
         return concatenate(parts) if len(parts) > 1 else fast, info
 
 
-__all__ = ["STANDOFF", "session"]
+__all__ = ["CONTACT_DWELL", "STANDOFF", "session"]

@@ -462,6 +462,27 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         raise FileFormatError(p, f"inconsistent content: {exc}") from exc
 
 
+def hold(q: np.ndarray, like: Trajectory, samples: int | None = None,
+         phase: str = "idle", f_d: float = 0.0) -> Trajectory:  # fmt: skip
+    """Joint positions ``q`` [rad] held at rest for ``samples`` control periods (default:
+    as long as ``like``), at ``like``'s period and joints, with the desired force ``f_d``
+    [N] (an idle arm's trajectory, or a tool resting on the body)."""
+    samples = like.n_samples if samples is None else int(samples)
+    n = like.n_joints
+    return Trajectory(
+        t=np.arange(samples) * like.period,
+        q=np.tile(q, (samples, 1)),
+        dq=np.zeros((samples, n)),
+        ddq=np.zeros((samples, n)),
+        f_d=np.full(samples, float(f_d)),
+        phase=np.array([phase] * samples, dtype=object),
+        period=like.period,
+        joint_names=like.joint_names,
+        meta={},
+        info=like.info,
+    )
+
+
 def concatenate(parts: list[Trajectory], *, meta: dict | None = None) -> Trajectory:
     """Join trajectories end to start into one, re-timed from 0.
 
@@ -642,6 +663,7 @@ __all__ = [
     "TrajectoryCheck",
     "Violation",
     "concatenate",
+    "hold",
     "load_trajectory",
     "validate_period",
 ]

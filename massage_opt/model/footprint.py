@@ -1,0 +1,62 @@
+"""Where a tool meets a curved body: the contact footprint of each tool and the sag, how
+far the skin rises above the tool's face within it.
+
+A flat palm laid on the back touches it first where the skin rises highest under the pad,
+not at the palm frame: on the concave lumbar curve (the lordosis) a 90 x 100 mm pad meets
+the skin about 5 mm before its centre does. The tissue is indented by its deepest point
+(:mod:`massage_opt.sim.tissue`: the law is that of the deepest patch), so a plan that puts
+the palm frame at the indentation for f_d presses about 5 mm too deep: 37 N at the start
+of a press whose f_d is 7.4 N, and a constant -6.5 mm correction the admittance loop has to
+find. The template subtracts the sag from the frame's indentation instead
+(:class:`massage_opt.ocp.template.Template`), a feed-forward of the known surface.
+
+The footprint is a disc in the tool's face (the pad's mean half side): the optimizer picks
+the tool's turn about its axis, so the sag must not depend on it; on this body the
+rectangle's sag differs from the disc's by under 0.3 mm. Tools with a rounded face (the
+fist's bar, the thumb, the vibration head's sphere) meet the skin at a point: no sag.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+import numpy as np
+
+#: Radius of each tool's flat contact disc [m] (the palm pad is 90 x 100 mm:
+#: massage_hand.urdf's palm_module); tools not listed touch at a point.
+FOOTPRINT_RADIUS = MappingProxyType({"palm": 0.0475})
+#: Rings and points per ring of the disc's samples (the sag is smooth: a coarse grid does).
+_RINGS, _POINTS = 4, 24
+
+
+def sag(scene, tool: str, x, y) -> np.ndarray:
+    """How far the skin rises above the tangent plane at ``(x, y)`` within ``tool``'s
+    footprint [m], >= 0 (0 for a point tool), for arrays of skin points ``x``, ``y`` [m].
+
+    The face lies in the tangent plane through the skin point; the rise of a skin point
+    above it is measured along the normal."""
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    radius = FOOTPRINT_RADIUS.get(tool, 0.0)
+    if radius <= 0.0:
+        return np.zeros(x.shape)
+    flat_x, flat_y = x.ravel(), y.ravel()
+    z0 = scene.surface_height(flat_x, flat_y)
+    n = np.stack([scene.surface_normal(a, b) for a, b in zip(flat_x, flat_y, strict=True)])
+    # an orthonormal basis of each tangent plane
+    e1 = np.cross(n, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(n, e1)
+    r = radius * np.arange(1, _RINGS + 1) / _RINGS
+    a = 2.0 * np.pi * np.arange(_POINTS) / _POINTS
+    du = (r[:, None] * np.cos(a)).ravel()
+    dv = (r[:, None] * np.sin(a)).ravel()
+    # disc points (K, M, 3) in the tangent planes
+    pts = (np.stack([flat_x, flat_y, z0], axis=1)[:, None, :]
+           + du[None, :, None] * e1[:, None, :] + dv[None, :, None] * e2[:, None, :])  # fmt: skip
+    skin = scene.surface_height(pts[..., 0], pts[..., 1])
+    # the skin's rise above the plane, along the normal (skin point minus plane point)
+    rise = (skin - pts[..., 2]) * n[:, None, 2]
+    return np.maximum(rise.max(axis=1), 0.0).reshape(x.shape)
+
+
+__all__ = ["FOOTPRINT_RADIUS", "sag"]
