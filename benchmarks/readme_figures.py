@@ -207,7 +207,8 @@ def render_figures(report: Mapping[str, Any]) -> str:
 def _station_note(name: str, station: Mapping[str, Any], tech: Mapping[str, Any]) -> str:
     """The two-arm run of a technique: rates, contact, least distances."""
     per_arm = sorted(set(round(f, 6) for f in station["per_arm_frequency"].values()))
-    plate = tech.get("features", {}).get("plate", {}).get("frequency", math.nan)
+    # the fundamental at the plate over the whole technique phase
+    plate = tech.get("features", {}).get("whole", {}).get("plate", {}).get("frequency", math.nan)
     hands = "; ".join(
         f"{arm} {h['rate']:.3f} Hz, in contact {100 * h['contact_fraction']:.0f} %"
         for arm, h in station["hands"].items()

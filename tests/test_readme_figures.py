@@ -39,6 +39,7 @@ def _report():
                     for k, src in enumerate(("f_d", "plate", "wrist"))}
                 for w in ("whole", "settled")
             },
+            "features": {"whole": {"plate": {"frequency": 2.7781}}},
             "expert": {"score": ours, "total": 7},
             "paper_robot": {"score": paper, "total": 7},
             "tracking": {},
@@ -139,7 +140,7 @@ def test_render_quotes_the_report(figures):
     assert "at the requested 16.5 cm stroke" in flat
     assert "Safety events under the watchdog (ISO/TS 15066 limits): 0." in flat
     assert "The beat runs on two arms (dual layout), each at 1.389 Hz" in flat
-    assert "2.778 Hz planned at the station" in flat
+    assert "2.778 Hz planned at the station, 2.778 Hz measured at the plate" in flat
     assert "left 1.389 Hz, in contact 21 %" in flat
     assert "arm-arm 4.1 cm (4.0 cm in the run), arm-table 14.9 cm," in flat
     # the machine-dependent figures are only in the unchecked block, labelled
