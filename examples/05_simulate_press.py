@@ -1,7 +1,7 @@
 """Plan a press on the lumbar region, run it in PyBullet under the adaptive admittance,
 and compare the simulated force with the expert's (Table I).
 
-    python examples/05_simulate_press.py [OUT_DIR] [--cycles N]
+    python examples/05_simulate_press.py [OUT_DIR] [--cycles N] [--knots N]
 
 Writes OUT_DIR/press_run.csv (default: the current folder).
 
@@ -21,12 +21,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", default=".", help="folder for press_run.csv")
     parser.add_argument("--cycles", type=int, default=2, help="press cycles (7.1 s each)")
+    parser.add_argument("--knots", type=int, default=None,
+                        help="OCP knots (default: the problem's 200, which follow the press's "
+                             "0.25 s spike; 30 plan in seconds)")  # fmt: skip
     args = parser.parse_args()
     out = Path(args.out) / "press_run.csv"
 
     # one cycle planned (OCP on the Zu7), retimed at 8 ms on its own timing, a session of
     # approach, cycles and retract made and checked against the safety limits
-    press = prepare("press", cycles=args.cycles)
+    press = prepare("press", cycles=args.cycles, knots=args.knots)
     cycle = press.cycle
     print(f"planned one press cycle: {cycle.duration:.2f} s, peak f_d {cycle.f_d.max():.1f} N")
 
