@@ -136,19 +136,37 @@ class StrikeCommand:
     angle: float = 0.0
 
 
+@dataclass
 class StrikeCorrection:
-    """The part every beat correction shares: the strikes it has seen, and the interface
-    the controller calls (:meth:`bind` once, :meth:`command` every period), so that the
-    controller never asks which correction it holds.
+    """The part every beat correction shares: its learning settings, the strikes it has
+    seen, and the interface the controller calls (:meth:`bind` once, :meth:`command` every
+    period), so that the controller never asks which correction it holds.
 
-    Subclasses set :attr:`name` (their key in :data:`CORRECTIONS`), :attr:`delta_unit`,
-    a ``contact_threshold`` [N] and a ``strikes`` list, and call :meth:`_reset_strikes`.
+    Args:
+        gain: Learning gain [-] (0 < gain <= 1).
+        k_nominal: Assumed tissue stiffness [N/m] that scales force errors to depth.
+        max_delta: Largest |delta| [:attr:`delta_unit`].
+        contact_threshold: Desired force [N] above which the plan expects contact.
+
+    Subclasses set :attr:`name` (their key in :data:`CORRECTIONS`), :attr:`delta_unit` and
+    their own ``max_delta`` default.
     """
+
+    gain: float = 0.6
+    k_nominal: float = K_NOMINAL
+    max_delta: float = 0.0
+    contact_threshold: float = 0.5
+    strikes: list[StrikeRecord] = field(default_factory=list)
 
     name: ClassVar[str] = ""
     delta_unit: ClassVar[str] = ""
-    contact_threshold: float
-    strikes: list[StrikeRecord]
+
+    def __post_init__(self) -> None:
+        positive("gain", self.gain)
+        positive("k_nominal", self.k_nominal)
+        positive("max_delta", self.max_delta)
+        self._reset_strikes()
+        self._delta = 0.0
 
     def bind(self, stroke: StrokePlan) -> None:
         """Tell the correction the planned stroke it will correct."""
@@ -185,28 +203,16 @@ class BeatCorrection(StrikeCorrection):
     """Learns the depth offset of the beat stroke from the peak force of each strike
     (``"depth"``, the module docstring).
 
-    Args:
-        gain: Learning gain [-] (0 < gain <= 1).
-        k_nominal: Assumed tissue stiffness [N/m] that scales force errors to depth.
-        max_delta: Largest |delta| [m].
-        contact_threshold: Desired force [N] above which the plan expects contact.
+    Args: as :class:`StrikeCorrection`'s; ``max_delta`` [m], default 2 cm.
     """
 
-    gain: float = 0.6
-    k_nominal: float = K_NOMINAL
     max_delta: float = 0.02
-    contact_threshold: float = 0.5
-    strikes: list[StrikeRecord] = field(default_factory=list)
 
     name: ClassVar[str] = "depth"
     delta_unit: ClassVar[str] = "m"
 
     def __post_init__(self) -> None:
-        positive("gain", self.gain)
-        positive("k_nominal", self.k_nominal)
-        positive("max_delta", self.max_delta)
-        self._reset_strikes()
-        self._delta = 0.0
+        super().__post_init__()
         self._target = 0.0
         self._ramp_t0: float | None = None
         self._ramp_from = 0.0
@@ -260,28 +266,17 @@ class PaperEq4Correction(StrikeCorrection):
     stroke's x axis during movement 2, ``delta`` learned from the peak force of each strike
     (``"paper-eq4"``, the module docstring).
 
-    Args:
-        gain: Learning gain [-] (0 < gain <= 1; the depth correction's).
-        k_nominal: Assumed tissue stiffness [N/m] that scales force errors to depth.
-        max_delta: Largest |delta| [deg].
-        contact_threshold: Desired force [N] above which the plan expects contact.
+    Args: as :class:`StrikeCorrection`'s (the depth correction's gain); ``max_delta``
+        [deg], default 5 deg.
     """
 
-    gain: float = 0.6
-    k_nominal: float = K_NOMINAL
     max_delta: float = 5.0
-    contact_threshold: float = 0.5
-    strikes: list[StrikeRecord] = field(default_factory=list)
 
     name: ClassVar[str] = "paper-eq4"
     delta_unit: ClassVar[str] = "deg"
 
     def __post_init__(self) -> None:
-        positive("gain", self.gain)
-        positive("k_nominal", self.k_nominal)
-        positive("max_delta", self.max_delta)
-        self._reset_strikes()
-        self._delta = 0.0
+        super().__post_init__()
         self._angle = 0.0
         self._start: float | None = None
 

@@ -85,12 +85,7 @@ class CycleForce:
         if self._series is None:
             grid = np.arange(_GRID) / _GRID * self.period
             self._series = np.fft.rfft(self._exact(grid))[: self.harmonics + 1] / _GRID
-        tt = np.asarray(t, dtype=float)
-        c, w = self._series, 2.0 * math.pi / self.period
-        out = np.full(tt.shape, c[0].real)
-        for j in range(1, len(c)):
-            out = out + 2.0 * (c[j].real * np.cos(j * w * tt) - c[j].imag * np.sin(j * w * tt))
-        return np.maximum(out, 0.0)
+        return np.maximum(_fourier(self._series, self.period, t), 0.0)
 
     def _exact(self, t: Any) -> np.ndarray:
         tt = np.mod(np.asarray(t, dtype=float) - self.phase * self.period, self.period)
@@ -152,6 +147,17 @@ def _rotate(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rodrigues rotation of vector ``v`` (3,) about unit ``axis`` by angles (K,) [rad]."""
     c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
     return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1.0 - c)
+
+
+def _fourier(c: np.ndarray, period: float, t: Any) -> np.ndarray:
+    """The real series of rfft coefficients ``c`` (already divided by their sample count)
+    of a ``period`` [s] at times ``t`` [s]."""
+    tt = np.asarray(t, dtype=float)
+    w = 2.0 * math.pi / period
+    out = np.full(tt.shape, c[0].real)
+    for j in range(1, len(c)):
+        out = out + 2.0 * (c[j].real * np.cos(j * w * tt) - c[j].imag * np.sin(j * w * tt))
+    return out
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -230,8 +236,7 @@ class Template:
         tt = np.mod(t, self.period)
         local = self._local(tt)
         pos, z = _MOTIONS[self.kind.motion](self, local, local / self.period)
-        rise = self._sag(pos[:, 0], pos[:, 1]) if self.kind.motion in _SAGGED else np.zeros(
-            len(tt))  # fmt: skip
+        rise = self._sag(pos[:, 0], pos[:, 1])
         # the tool's lowest point is ``rise`` below the frame's height over the skin
         clearance = pos[:, 2] - self.scene.surface_height(pos[:, 0], pos[:, 1]) - rise
         contact = clearance < self.problem.constraints.position_tolerance
@@ -241,7 +246,10 @@ class Template:
 
     def _sag(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The skin's rise under the tool's face at skin points (x, y) [m] (module
-        :mod:`massage_opt.model.footprint`): the frame sits that much shallower."""
+        :mod:`massage_opt.model.footprint`): the frame sits that much shallower; 0 for a
+        motion not in :data:`_SAGGED`."""
+        if self.kind.motion not in _SAGGED:
+            return np.zeros(np.broadcast(x, y).shape)
         return sag(self.scene, self.problem.tool, x, y)
 
     def _local(self, tt: np.ndarray) -> np.ndarray:
@@ -363,12 +371,7 @@ class Template:
             f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
             d = np.array([depth_of(xi, yi, fi) for xi, yi, fi in zip(x, y, f, strict=True)])
             self._depth_series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
-        c = self._depth_series
-        w = 2.0 * math.pi / self.period
-        out = np.full_like(tt, c[0].real)
-        for j in range(1, len(c)):
-            out += 2.0 * (c[j].real * np.cos(j * w * tt) - c[j].imag * np.sin(j * w * tt))
-        return np.maximum(out, 0.0)
+        return np.maximum(_fourier(self._depth_series, self.period, tt), 0.0)
 
     def _region_at(self, x: float, y: float):
         try:
