@@ -19,6 +19,8 @@ CASES = {
     "massage-opt --help": [sys.executable, "-m", "massage_opt.cli", "--help"],
     "massage-opt plan --help": [sys.executable, "-m", "massage_opt.cli", "plan", "--help"],
     "massage-opt check --help": [sys.executable, "-m", "massage_opt.cli", "check", "--help"],
+    "massage-opt info": [sys.executable, "-m", "massage_opt.cli", "info"],
+    "massage-opt info --twin": [sys.executable, "-m", "massage_opt.cli", "info", "--twin"],
     "baseline: import every subcommand": [
         sys.executable, "-c",
         "import massage_opt.cli." + ", massage_opt.cli.".join(

@@ -8,8 +8,9 @@ import sys
 
 import numpy as np
 
-from massage_opt.model.kinematics import CasadiKinematics, check_twin, frame_pose, solve_ik
+from massage_opt.model.kinematics import frame_pose, solve_ik
 from massage_opt.model.robot import load_robot
+from massage_opt.model.twin import CasadiKinematics, check_twin
 
 robot = load_robot(sys.argv[1] if len(sys.argv) > 1 else "zu7")
 print(f"{robot.name}: {robot.nq} joints {robot.joint_names}")

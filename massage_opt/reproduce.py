@@ -35,10 +35,13 @@ from __future__ import annotations
 
 import json
 import logging
+import multiprocessing
 import os
+import queue
 import shutil
 import time
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,7 +50,13 @@ from massage_opt._io import jsonable, write_text_atomic
 from massage_opt.analysis.evaluate import evaluate, hands_summary, window_mask
 from massage_opt.analysis.plots import plot_hands, plot_recordings, run_trace
 from massage_opt.analysis.reference import EXPERT
-from massage_opt.errors import FileFormatError, InvalidInput, MassageOptError, UnknownTechnique
+from massage_opt.errors import (
+    FileFormatError,
+    InvalidInput,
+    MassageOptError,
+    UnknownName,
+    UnknownTechnique,
+)
 from massage_opt.model.body import default_scene
 from massage_opt.model.collision import StationGeometry
 from massage_opt.model.robot import load_robot
@@ -66,6 +75,7 @@ from massage_opt.pipeline import run as run_prepared
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
 from massage_opt.sim.run import StationRun
+from massage_opt.sim.world import TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES, get_technique
 
 log = logging.getLogger(__name__)
@@ -353,6 +363,8 @@ def reproduce(
     plots: bool = True,
     watchdog: bool = True,
     arms: int = 2,
+    jobs: int = 1,
+    tissue: str = "patches",
 ) -> ReproduceResult:
     """Run the whole pipeline for ``techniques`` and write the results to ``out``.
 
@@ -370,9 +382,16 @@ def reproduce(
         arms: 2 (default): the beat on the paper's two arms, fists alternating
             (:func:`~massage_opt.pipeline.prepare_station`); 1: today's single-arm beat.
             The other techniques use one arm either way.
+        jobs: Worker processes: each technique runs in its own (``spawn``ed: the robot
+            and scene are sent to it, or loaded there when None), ``jobs`` at a time; 1
+            (default) runs them one after the other in this process. The report is the
+            same either way: every stage is deterministic.
+        tissue: The simulation's tissue model (:data:`massage_opt.sim.world.TISSUE_MODELS`).
 
     Raises:
         OutputFolderNotOwned: ``out`` is not empty and no reproduce wrote it.
+        InvalidInput: An empty ``techniques``, ``arms`` not 1 or 2, ``jobs`` < 1.
+        UnknownName: ``tissue`` is not a tissue model.
     """
     for name in techniques:
         if name not in TECHNIQUES:
@@ -381,6 +400,10 @@ def reproduce(
         raise InvalidInput("techniques", techniques, f"a non-empty subset of {TECHNIQUES}")
     if isinstance(arms, bool) or arms not in (1, 2):
         raise InvalidInput("arms", arms, "1 (single-arm beat) or 2 (the paper's two arms)")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InvalidInput("jobs", jobs, "an integer >= 1 (worker processes)")
+    if tissue not in TISSUE_MODELS:
+        raise UnknownName("tissue model", tissue, TISSUE_MODELS)
     say = progress or (lambda line: log.info("%s", line))
     began = time.perf_counter()
     # the folder is checked (and claimed) before the minutes of planning and simulation
@@ -394,7 +417,8 @@ def reproduce(
             "not write: " + ", ".join(folder.others)
         )
     try:
-        return _run(folder, say, began, quick, techniques, robot, scene, plots, watchdog, arms)
+        return _run(folder, say, began, quick, techniques, robot, scene, plots, watchdog, arms,
+                    jobs, tissue)  # fmt: skip
     except BaseException:
         # failed or interrupted (Ctrl-C): the folder keeps the previous run's files
         folder.abandon()
@@ -411,76 +435,30 @@ def _run(
     scene: Any,
     plots: bool,
     watchdog: bool,
-    arms: int = 2,
+    arms: int,
+    jobs: int,
+    tissue: str,
 ) -> ReproduceResult:
     """The pipeline of :func:`reproduce`, writing into the folder's staging folder, then
     the commit."""
     out = folder.path
     robot = load_robot() if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
-    logs: dict[str, Any] = {}
-    plans: dict[str, Any] = {}
-    timings: dict[str, dict[str, float]] = {}
-    safety: dict[str, list[dict[str, Any]]] = {}
-    stations: dict[str, dict[str, Any]] = {}
-    station_runs: dict[str, StationRun] = {}
-    corrections: dict[str, Any] = {}
-    lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
-                               "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
-    for name in techniques:
-        times: dict[str, float] = {}
-        t0 = time.perf_counter()
-        problem = load_problem(name)
-        two = arms > 1 and get_technique(name).alternate
-        say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
-        if two:
-            station = load_station(arms, robot=robot, scene=scene)
-            ready = prepare_station(problem, station, accept_nearest=True, **lengths)
-            p = next(iter(ready.plan.plans.values()))
-        else:
-            prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
-            p = prepared.plan
-        times["plan"] = time.perf_counter() - t0
-        plans[name] = p
-        say(
-            f"[{name}] planned in {times['plan']:.1f} s: {p.info.used.frequency:.3g} Hz"
-            + (f" per arm, {ready.rate:.3g} Hz at the station" if two else "")
-            + (" (nearest feasible)" if p.info.accepted_nearest else "")
-        )
-
-        def sim_progress(t: float, t_end: float, name: str = name) -> None:
-            say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
-
-        t2 = time.perf_counter()
-        if two:
-            station_run = run_station(ready, progress=sim_progress, watchdog=bool(watchdog))
-            run = station_run.combined
-            station_runs[name] = station_run
-            stations[name] = station_summary(ready, station_run, name)
-        else:
-            run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog))
-        times["simulate"] = time.perf_counter() - t2
-        if get_technique(name).position_mode:  # the beat: each strike correction, one arm
-            corrections = beat_corrections(next(iter(ready.prepared.values())) if two
-                                           else prepared, None if two else run,
-                                           watchdog=bool(watchdog), say=say)  # fmt: skip
-        logs[name] = run
-        timings[name] = times
-        say(
-            f"[{name}] simulated {run.meta['simulated_time']:.1f} s in {times['simulate']:.1f} s "
-            f"({run.meta['real_time_factor']:.2f}x real time)"
-        )
-        safety[name] = [
-            {"t": float(e["t"]), "cause": e["cause"], "values": e["values"]}
-            for e in run.events
-            if e.get("kind") == "safety"
-        ]
-        if watchdog:
-            say(f"[{name}] safety events: {len(safety[name])}")
-            for e in safety[name]:
-                say(f"[{name}]   t = {e['t']:.3f} s: {e['cause']} {e['values']}")
-        else:
-            say(f"[{name}] safety watchdog off")
+    options = {"quick": quick, "watchdog": bool(watchdog), "arms": arms, "tissue": tissue}
+    if jobs > 1 and len(techniques) > 1:
+        done = _in_processes(techniques, robot, scene, options, jobs, say)
+    else:
+        robot = load_robot() if robot is None else robot
+        scene = default_scene(robot) if scene is None else scene
+        done = {name: _technique(name, robot, scene, say=say, **options) for name in techniques}
+    logs = {name: d.run for name, d in done.items()}
+    plans = {name: d.plan for name, d in done.items()}
+    timings = {name: d.times for name, d in done.items()}
+    safety = {name: d.safety for name, d in done.items()}
+    stations = {name: d.station for name, d in done.items() if d.station is not None}
+    station_runs = {name: d.station_run for name, d in done.items()
+                    if d.station_run is not None}  # fmt: skip
+    corrections = next((d.corrections for d in done.values() if d.corrections), {})
     evaluation = evaluate(logs)
     stage = folder.stage()
     files: dict[str, Path] = {}
@@ -566,9 +544,146 @@ def _run(
     )
 
 
+@dataclass
+class _TechniqueRun:
+    """One technique's share of a reproduce run (what :func:`_technique` returns, from this
+    process or a worker)."""
+
+    run: Any
+    plan: Any
+    times: dict[str, float]
+    safety: list[dict[str, Any]]
+    station: dict[str, Any] | None = None
+    station_run: StationRun | None = None
+    corrections: dict[str, Any] | None = None
+
+
+def _technique(
+    name: str,
+    robot: Any,
+    scene: Any,
+    *,
+    quick: bool,
+    watchdog: bool,
+    arms: int,
+    tissue: str,
+    say: Callable[[str], None],
+) -> _TechniqueRun:
+    """Plan, simulate and (for the beat) compare the strike corrections of one technique."""
+    lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
+                               "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
+    station_run = summary = None
+    corrections: dict[str, Any] | None = None
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    problem = load_problem(name)
+    two = arms > 1 and get_technique(name).alternate
+    say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
+    if two:
+        station = load_station(arms, robot=robot, scene=scene)
+        ready = prepare_station(problem, station, accept_nearest=True, **lengths)
+        p = next(iter(ready.plan.plans.values()))
+    else:
+        prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
+        p = prepared.plan
+    times["plan"] = time.perf_counter() - t0
+    say(
+        f"[{name}] planned in {times['plan']:.1f} s: {p.info.used.frequency:.3g} Hz"
+        + (f" per arm, {ready.rate:.3g} Hz at the station" if two else "")
+        + (" (nearest feasible)" if p.info.accepted_nearest else "")
+    )
+
+    def sim_progress(t: float, t_end: float, name: str = name) -> None:
+        say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
+
+    t2 = time.perf_counter()
+    if two:
+        station_run = run_station(ready, progress=sim_progress, watchdog=bool(watchdog),
+                                  tissue=tissue)  # fmt: skip
+        run = station_run.combined
+        summary = station_summary(ready, station_run, name)
+    else:
+        run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog),
+                           tissue=tissue)  # fmt: skip
+    times["simulate"] = time.perf_counter() - t2
+    if get_technique(name).position_mode:  # the beat: each strike correction, one arm
+        corrections = beat_corrections(next(iter(ready.prepared.values())) if two
+                                       else prepared, None if two else run,
+                                       watchdog=bool(watchdog), say=say,
+                                       tissue=tissue)  # fmt: skip
+    say(
+        f"[{name}] simulated {run.meta['simulated_time']:.1f} s in {times['simulate']:.1f} s "
+        f"({run.meta['real_time_factor']:.2f}x real time)"
+    )
+    safety = [{"t": float(e["t"]), "cause": e["cause"], "values": e["values"]}
+              for e in run.events if e.get("kind") == "safety"]  # fmt: skip
+    if watchdog:
+        say(f"[{name}] safety events: {len(safety)}")
+        for e in safety:
+            say(f"[{name}]   t = {e['t']:.3f} s: {e['cause']} {e['values']}")
+    else:
+        say(f"[{name}] safety watchdog off")
+    return _TechniqueRun(run, p, times, safety, summary, station_run, corrections)
+
+
+def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any
+            ) -> _TechniqueRun:  # fmt: skip
+    """:func:`_technique` in a worker process; its progress lines go to the ``lines`` queue."""
+    robot = load_robot() if robot is None else robot
+    scene = default_scene(robot) if scene is None else scene
+    return _technique(name, robot, scene, say=lines.put, **options)
+
+
+def _in_processes(
+    techniques: Sequence[str],
+    robot: Any,
+    scene: Any,
+    options: dict[str, Any],
+    jobs: int,
+    say: Callable[[str], None],
+) -> dict[str, _TechniqueRun]:
+    """Each technique in a worker process (``jobs`` at a time, started fresh: ``spawn``,
+    not a fork of a process whose BLAS and solver threads may hold locks), the heaviest
+    first; the workers' progress lines are passed on as they come."""
+    context = multiprocessing.get_context("spawn")
+    order = sorted(techniques, key=lambda n: -_COST.get(n, 0))
+    with context.Manager() as manager:
+        lines = manager.Queue()
+        with ProcessPoolExecutor(max_workers=min(jobs, len(order)), mp_context=context) as pool:
+            futures = {n: pool.submit(_worker, n, robot, scene, options, lines) for n in order}
+            try:
+                pending = set(futures.values())
+                while pending:
+                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    _drain(lines, say)
+                    for future in finished:
+                        future.result()  # a worker's error is this run's
+                _drain(lines, say)
+            except BaseException:
+                for future in futures.values():
+                    future.cancel()
+                raise
+    return {n: futures[n].result() for n in techniques}
+
+
+def _drain(lines: Any, say: Callable[[str], None]) -> None:
+    while True:
+        try:
+            say(lines.get_nowait())
+        except queue.Empty:
+            return
+
+
+#: Relative cost of each technique's share (planning and simulation, measured at the
+#: defaults): the process pool starts the heaviest first.
+_COST = {"beat": 4, "push": 3, "press": 2, "vibrate": 2}
+
+
+
+
 def beat_corrections(
     prepared: Prepared, main: Any = None, *, watchdog: bool = True,
-    say: Callable[[str], None] | None = None,
+    say: Callable[[str], None] | None = None, tissue: str = "patches",
 ) -> dict[str, Any]:
     """The beat's strike corrections side by side (``report.json`` ``corrections``): one
     arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:
@@ -578,7 +693,7 @@ def beat_corrections(
     the time this added to the run."""
     t0 = time.perf_counter()
     reuse = {main.meta["beat_correction"]: main} if main is not None else None
-    runs = compare_corrections(prepared, reuse=reuse, watchdog=watchdog)
+    runs = compare_corrections(prepared, reuse=reuse, watchdog=watchdog, tissue=tissue)
     out: dict[str, Any] = {name: {**r.summary(), "reused": r.log is main}
                            for name, r in runs.items()}  # fmt: skip
     out["wall_time"] = time.perf_counter() - t0

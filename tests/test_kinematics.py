@@ -8,14 +8,9 @@ import pinocchio as pin
 import pytest
 
 from massage_opt.errors import ConfigurationError, UnknownFrame, UnreachablePose
-from massage_opt.model.kinematics import (
-    CasadiKinematics,
-    check_twin,
-    frame_jacobian,
-    frame_pose,
-    solve_ik,
-)
+from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.robot import load_robot
+from massage_opt.model.twin import CasadiKinematics, check_twin
 
 FRAMES = ("palm", "fist", "thumb", "vibration_head", "ft_sensor", "flange")
 

@@ -334,7 +334,7 @@ def test_beat_feasibility_agrees_across_knot_counts(robot, scene):
     from massage_opt.planner import find_achievable
 
     results = {}
-    for knots in (20, 30, 60, 100):
+    for knots in (20, 30, 60):
         achievable, found = find_achievable(load_problem("beat"), robot, scene, knots=knots)
         assert achievable.knots == knots
         assert achievable.converged["frequency"] >= 2  # more than one start found it

@@ -226,7 +226,8 @@ def test_quick_rerun_without_plots(tmp_path, capsys):
     # a previous run wrote figures and a beat log; this one is vibrate only, no figures
     _run_in(out, {"fig7.png": "png", "beat_run.csv": "csv", "report.json": "{}"})
     (out / "notes.txt").write_text("a user's file")
-    argv = ["reproduce", "--quick", "--technique", "vibrate", "--no-plots", "--out", str(out)]
+    argv = ["reproduce", "--quick", "--technique", "vibrate", "--no-plots", "--tissue",
+            "surface", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     stdout = capsys.readouterr().out
     report = json.loads((out / "report.json").read_text())

@@ -280,10 +280,14 @@ def test_mount_hand_rewrites_meshes(tmp_path):
 def test_cli_info_prints_the_model_and_the_twin_check(capsys):
     from massage_opt.cli import main
 
-    assert main(["info", "--samples", "20"]) == 0
+    assert main(["info"]) == 0
     out = capsys.readouterr().out
-    for word in ("joint_6", "palm", "vibration_head", "ft_sensor", "twin", "IK"):
+    for word in ("joint_6", "palm", "vibration_head", "ft_sensor", "IK"):
         assert word in out
+    assert "twin" not in out  # the CasADi check only when asked for
+    assert main(["info", "--twin", "--samples", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "CasADi twin vs Pinocchio on 20 random configurations" in out
     assert main(["info", "--arm", "kuka"]) == 2
     assert "known: panda, ur5, zu7" in capsys.readouterr().err
 

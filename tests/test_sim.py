@@ -366,3 +366,24 @@ def test_admittance_converges_to_constant_force_on_untuned_tissue(runs, factor):
     assert np.sqrt(np.mean(err**2)) < 0.6
     region = scene.regions[log.info.region]
     assert log.plate_force.max() < min(1.5 * target, region.max_force)
+
+
+def test_parallel_reproduce_is_the_sequential_one(tmp_path, robot, scene):
+    """Two techniques in two spawned worker processes give, sample for sample, the run
+    this process makes of one of them (every stage is deterministic); the workers'
+    progress lines come through."""
+    from massage_opt.reproduce import _technique, reproduce
+
+    lines: list[str] = []
+    result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"), plots=False,
+                       progress=lines.append, jobs=2, tissue="surface")  # fmt: skip
+    assert list(result.logs) == ["press", "vibrate"]
+    assert any(line.startswith("[vibrate] simulating") for line in lines)
+    here = _technique("press", robot, scene, quick=True, watchdog=True, arms=2,
+                      tissue="surface", say=lambda line: None)  # fmt: skip
+    there = result.logs["press"]
+    assert there.meta["tissue"] == "surface"
+    for column in ("t", "q", "plate_force", "wrist_force", "f_d"):
+        assert np.array_equal(getattr(here.run, column), getattr(there, column)), column
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert set(report["techniques"]) == {"press", "vibrate"}

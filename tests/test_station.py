@@ -24,8 +24,10 @@ from massage_opt.problem import load_problem
 from massage_opt.safety import SafetyLimits
 from massage_opt.sim.faults import StiffnessStep
 
-KNOTS = 30  # as the shared fixtures (conftest.py)
+# the two-arm beat is planned once per worker: keep its tests on one (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("station")
 
+KNOTS = 30  # as the shared fixtures (conftest.py)
 
 
 def test_single_layout_is_todays_arm(robot, scene):

@@ -1,21 +1,26 @@
-"""``massage-opt info``: the robot, its joints and limits, the tool frames at home, and a check
-of the CasADi kinematics twin against Pinocchio."""
+"""``massage-opt info``: the robot, its joints and limits, the tool frames at home, an IK
+check, and with ``--twin`` a check of the CasADi kinematics twin against Pinocchio (it
+imports CasADi: without it the command starts in well under a second)."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import time
 
 import numpy as np
 
 from massage_opt.cli import add_command
-from massage_opt.model.kinematics import check_twin, frame_pose, solve_ik
+from massage_opt.model.kinematics import frame_pose, solve_ik
 from massage_opt.model.robot import KNOWN_ARMS, load_robot
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = add_command(subparsers, "info")
     parser.add_argument("--arm", default="zu7", help=f"arm model, one of {', '.join(KNOWN_ARMS)}")
+    parser.add_argument(
+        "--twin", action="store_true", help="also check the CasADi twin against Pinocchio"
+    )
     parser.add_argument(
         "--samples", type=int, default=1000, help="random configurations for the twin check"
     )
@@ -52,12 +57,16 @@ def run(args: argparse.Namespace) -> int:
         z = "  ".join(f"{v:+.3f}" for v in pose.rotation[:, 2])
         print(f"{frame:<16}{p:>26}   {z:>28}")
     print()
-    check = check_twin(robot, samples=args.samples)
-    print(
-        f"CasADi twin vs Pinocchio on {check.samples} random configurations, "
-        f"{len(check.frames)} frames: max position error {check.max_position_error:.2e} m, "
-        f"rotation {check.max_rotation_error:.2e}, Jacobian (AD) {check.max_jacobian_error:.2e}"
-    )
+    if args.twin:
+        # on demand, as the subcommands are (massage_opt.cli): the twin imports CasADi
+        twin = importlib.import_module("massage_opt.model.twin")
+        check = twin.check_twin(robot, samples=args.samples)
+        print(
+            f"CasADi twin vs Pinocchio on {check.samples} random configurations, "
+            f"{len(check.frames)} frames: max position error {check.max_position_error:.2e} "
+            f"m, rotation {check.max_rotation_error:.2e}, Jacobian (AD) "
+            f"{check.max_jacobian_error:.2e}"
+        )
     target = frame_pose(robot, robot.q_home + 0.2, "palm")
     times = []
     for _ in range(5):

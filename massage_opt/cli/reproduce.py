@@ -11,6 +11,7 @@ if a safety event happened."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -23,6 +24,7 @@ from massage_opt.reproduce import (
     safety_summary,
     station_text,
 )
+from massage_opt.sim.world import TISSUE_MODELS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +42,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="arms of the beat: 2 (default) the paper's two fists striking alternately, "
         "1 one arm (the other techniques use one arm either way)",
     )  # fmt: skip
+    parser.add_argument(
+        "--jobs", type=int, default=None,
+        help="worker processes, one technique each (default: the CPUs, at most the "
+        "techniques; 1 runs them one after the other)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--tissue", choices=TISSUE_MODELS, default="patches",
+        help="tissue model of the simulation: the PyBullet patch layer (default) or the "
+        "analytic skin (faster)",
+    )  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument(
         "--no-watchdog", action="store_true",
@@ -55,14 +67,18 @@ def run(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(f"[{time.perf_counter() - start:6.1f} s] {line}", file=sys.stderr, flush=True)
 
+    techniques = tuple(args.technique or TECHNIQUES)
+    jobs = args.jobs if args.jobs is not None else min(os.cpu_count() or 1, len(techniques))
     result = reproduce(
         args.out,
         quick=args.quick,
-        techniques=tuple(args.technique or TECHNIQUES),
+        techniques=techniques,
         progress=progress,
         plots=not args.no_plots,
         watchdog=not args.no_watchdog,
         arms=args.arms,
+        jobs=jobs,
+        tissue=args.tissue,
     )
     print(result.evaluation.table())
     print(safety_summary(result.safety_events, result.watchdog))

@@ -48,6 +48,7 @@ _BUMPS = (
     (-0.015, 0.42, 0.08),
     (0.040, 0.66, 0.10),
 )
+_BUMP_ARRAYS = tuple(np.array(c) for c in zip(*_BUMPS, strict=True))  # a, centres, widths
 _LATERAL_CURVATURE = 0.6  # h falls by c * y^2 across the body [1/m]
 _HALF_WIDTH = 0.20  # half-width of the torso [m]
 _BODY_X = (0.0, 0.80)  # extent of the modelled surface along the spine [m]
@@ -167,7 +168,11 @@ class Target:
 
 
 def _backend(*values: Any) -> Any:
-    """``casadi`` if any value is a CasADi symbol, else ``numpy`` (one formula, two uses)."""
+    """``casadi`` if any value is a CasADi symbol, ``math`` if all are Python floats (the
+    simulation evaluates one point every physics step), else ``numpy`` (one formula, three
+    uses)."""
+    if all(isinstance(v, float) for v in values):
+        return math
     for v in values:
         if type(v).__module__.startswith("casadi"):
             import casadi
@@ -228,6 +233,18 @@ class Scene:
     def surface_gradient(self, x: Any, y: Any) -> tuple[Any, Any]:
         """(dz/dx, dz/dy) [-] of the skin surface at (x, y) [m]."""
         return _gradient(x, y)
+
+    def surface_height_gradient(
+        self, x: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World z [m] and (dz/dx, dz/dy) [-] of the skin at NumPy points (x, y) [m] in one
+        pass: the simulation's skin evaluates both for every probe, every physics step, so
+        the bumps are broadcast in a few array operations instead of a loop."""
+        a, c, w = _BUMP_ARRAYS
+        u = (x[..., None] - c) / w
+        bumps = a * np.exp(-u * u)
+        z = self.table_height + _BASE_HEIGHT - _LATERAL_CURVATURE * y * y + bumps.sum(axis=-1)
+        return z, (bumps * u * (-2.0 / w)).sum(axis=-1), -2.0 * _LATERAL_CURVATURE * y
 
     def surface_normal(self, x: Any, y: Any) -> np.ndarray:
         """Outward (upward) unit normal (3,) of the skin at (x, y) [m]; for arrays of

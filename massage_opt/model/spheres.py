@@ -19,8 +19,8 @@ import pinocchio as pin
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import InvalidInput
 from massage_opt.model.collision import arm_geometry, hand_links
-from massage_opt.model.kinematics import CasadiKinematics
 from massage_opt.model.robot import Robot
+from massage_opt.model.twin import CasadiKinematics
 
 #: Slack [m] of the optimizer's covers: coarser than :class:`SphereCover`'s default, 37
 #: spheres an arm instead of 87, each at most 3 cm wider than the link it covers.

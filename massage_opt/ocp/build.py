@@ -28,8 +28,9 @@ import pinocchio as pin
 from massage_opt.errors import InvalidInput, UnknownName, UnreachablePose
 from massage_opt.model.body import Scene
 from massage_opt.model.collision import MIN_DISTANCE
-from massage_opt.model.kinematics import CasadiKinematics, frame_id, frame_pose, solve_ik
+from massage_opt.model.kinematics import frame_id, frame_pose, solve_ik
 from massage_opt.model.spheres import COVER_SLACK, SphereCover
+from massage_opt.model.twin import CasadiKinematics
 from massage_opt.ocp.constraints import (
     Constraint,
     FlangeClearance,

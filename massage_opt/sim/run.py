@@ -97,6 +97,7 @@ def simulate(
     patch_size: float | None = None,
     learn: bool | None = None,
     correction: str | StrikeCorrection | None = None,
+    tissue: str = "patches",
 ) -> RunLog:
     """Execute a session trajectory in PyBullet under the massage controller; record it.
 
@@ -124,6 +125,7 @@ def simulate(
             (:data:`massage_opt.control.correction.CORRECTIONS`) or a
             :class:`~massage_opt.control.correction.StrikeCorrection`; None: the problem
             file's ``[control] correction`` (the session's meta), else ``"depth"``.
+        tissue: The tissue model, one of :data:`massage_opt.sim.world.TISSUE_MODELS`.
 
     Returns:
         A :class:`RunLog`.
@@ -157,6 +159,7 @@ def simulate(
     world = World(
         robot, scene, gui=gui, physics_rate=physics_rate, control_period=period,
         tissue_bounds=bounds, patch_size=_patch(bounds, patch_size), q0=session.q[0], seed=seed,
+        tissue=tissue,
     )  # fmt: skip
     try:
         world.command(session.q[0])
@@ -238,6 +241,7 @@ class _ArmLoop:
             "simulated_time": sim_time,
             "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
             "controller": ctrl.settings(),
+            "tissue": world.tissue.kind,
             "tissue_patches": world.tissue.n,
             "tissue_bounds": bounds,
             "watchdog": watchdog,
@@ -375,10 +379,12 @@ def simulate_station(
     gui: bool = False,
     seed: int = 0,
     patch_size: float | None = None,
+    tissue: str = "patches",
 ) -> StationRun:
     """Execute a station's sessions (:func:`massage_opt.pipeline.prepare_station`) in one
     PyBullet world on one mannequin: each working arm under its own controller with its
     own wrist sensor (and, with ``watchdog``, its own watchdog); the idle arms hold.
+    ``tissue`` is the tissue model (:data:`massage_opt.sim.world.TISSUE_MODELS`).
 
     With ``watchdog`` a trip of one arm stops every arm, and so does the arms' measured
     total force on the region above its trip level (ISO/TS 15066 limit less the margin).
@@ -407,7 +413,7 @@ def simulate_station(
     first, others = station.arms[0], station.arms[1:]
     world = World(
         first.robot, first.scene, gui=gui, physics_rate=physics_rate, control_period=period,
-        tissue_bounds=bounds, patch_size=_patch(bounds, patch_size),
+        tissue_bounds=bounds, patch_size=_patch(bounds, patch_size), tissue=tissue,
         q0=sessions[first.name].q[0], seed=seed, first_arm_name=first.name,
         more_arms=[(a.name, a.robot, a.base, sessions[a.name].q[0]) for a in others],
     )  # fmt: skip

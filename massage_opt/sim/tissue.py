@@ -97,6 +97,9 @@ class TissueLayer:
         gravity: Gravity [m/s^2] (the patches' weight is compensated).
     """
 
+    #: Name of the model, as :data:`massage_opt.sim.world.TISSUE_MODELS` lists it.
+    kind = "patches"
+
     def __init__(
         self,
         client: int,
@@ -258,6 +261,20 @@ class TissueLayer:
                         group.append(j)
             groups.append(index[np.sort(group)])
         return groups
+
+    def contact_force(self, body: int) -> tuple[float, float, float]:
+        """Force [N] (world axes) the patches exert on PyBullet body ``body`` (a hand):
+        the normal and friction forces of every contact point between them."""
+        # Plain floats, not a NumPy sum: a palm on the tissue has tens of contact points,
+        # and this runs every period and every wrist sample (same IEEE sums either way).
+        fx = fy = fz = 0.0
+        for c in self._p.getContactPoints(body, self.body, physicsClientId=self.client):
+            # contact normal points from B (tissue) to A (robot)
+            fn, n, f1, d1, f2, d2 = c[9], c[7], c[10], c[11], c[12], c[13]
+            fx += fn * n[0] + f1 * d1[0] + f2 * d2[0]
+            fy += fn * n[1] + f1 * d1[1] + f2 * d2[1]
+            fz += fn * n[2] + f1 * d1[2] + f2 * d2[2]
+        return fx, fy, fz
 
     @property
     def plate_force(self) -> float:

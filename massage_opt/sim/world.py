@@ -46,6 +46,7 @@ from massage_opt.model.body import Scene
 from massage_opt.model.robot import Robot
 from massage_opt.sim.display import require_display
 from massage_opt.sim.sensors import ForcePlate, ForceSample, WristSensor
+from massage_opt.sim.skin import SkinSurface, hand_probes
 from massage_opt.sim.tissue import TissueLayer
 from massage_opt.units import SERVO_PERIOD
 
@@ -60,6 +61,10 @@ VIBRATION_FREQUENCY = 7.49  # [Hz] expert Table I
 HAND_FORCE = 200.0  # [N] hand joint servos (the vibration head's drive)
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
 PEDESTAL_RADIUS = 0.08  # [m] drawn under each arm's base in the GUI
+#: The tissue models :class:`World` offers: a grid of PyBullet skin patches the hands
+#: collide with (:class:`~massage_opt.sim.tissue.TissueLayer`), or the scene's analytic
+#: skin pressed by each hand's probes (:class:`~massage_opt.sim.skin.SkinSurface`).
+TISSUE_MODELS = ("patches", "surface")
 
 
 @dataclass
@@ -316,22 +321,12 @@ class ArmHandle:
         return self.base * data.oMf[fid]
 
     def contact_force(self) -> np.ndarray:
-        """Total force the patient exerts on this arm, world axes (3,) [N]: the normal and
-        friction forces of every contact between its hand and the tissue."""
+        """Total force the patient exerts on this arm, world axes (3,) [N]: the tissue's
+        force on its hand (normal and friction)."""
         return np.array(self._contact_xyz())
 
     def _contact_xyz(self) -> tuple[float, float, float]:
-        # Plain floats, not a NumPy sum: a palm on the tissue has tens of contact points,
-        # and this runs every period and every wrist sample (same IEEE sums either way).
-        fx = fy = fz = 0.0
-        tissue = self._world.tissue.body
-        for c in self._p.getContactPoints(self.body, tissue, physicsClientId=self._client):
-            # contact normal points from B (tissue) to A (robot)
-            fn, n, f1, d1, f2, d2 = c[9], c[7], c[10], c[11], c[12], c[13]
-            fx += fn * n[0] + f1 * d1[0] + f2 * d2[0]
-            fy += fn * n[1] + f1 * d1[1] + f2 * d2[1]
-            fz += fn * n[2] + f1 * d1[2] + f2 * d2[2]
-        return fx, fy, fz
+        return self._world.tissue.contact_force(self.body)
 
     def _raw_wrist(
         self, q: np.ndarray, ddq: np.ndarray, dq: np.ndarray
@@ -512,7 +507,8 @@ class World:
         control_period: Period of :meth:`step` [s] (a multiple of the physics step).
         tissue_bounds: ((x_min, x_max), (y_min, y_max)) world area [m] the tissue covers;
             default: a 0.2 m square around the scene's first target.
-        patch_size: Tissue grid spacing [m].
+        patch_size: Tissue grid spacing [m] (the patch model's).
+        tissue: The tissue model, one of :data:`TISSUE_MODELS`.
         q0: Initial configuration of the first arm [rad] (default ``robot.q_home``).
         seed: Seed of the sensor noise (the first arm's wrist ``seed``, the plate
             ``seed + 1``, arm ``i``'s wrist ``seed + 2 i``).
@@ -523,6 +519,7 @@ class World:
 
     Raises:
         InvalidInput: A bad rate or period, a malformed arm entry, or two arms of one name.
+        UnknownName: ``tissue`` is not one of :data:`TISSUE_MODELS`.
     """
 
     def __init__(
@@ -535,6 +532,7 @@ class World:
         control_period: float = SERVO_PERIOD,
         tissue_bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
         patch_size: float = 0.03,
+        tissue: str = "patches",
         q0: np.ndarray | None = None,
         seed: int = 0,
         more_arms: Sequence[tuple[str, Robot, pin.SE3, np.ndarray | None]] = (),
@@ -542,6 +540,8 @@ class World:
     ) -> None:
         import pybullet as p
 
+        if tissue not in TISSUE_MODELS:
+            raise UnknownName("tissue model", tissue, TISSUE_MODELS)
         self._p = p
         rate = positive("physics_rate", physics_rate)
         if rate < 1000.0:
@@ -588,9 +588,14 @@ class World:
                     (target[0] - 0.1, target[0] + 0.1),
                     (target[1] - 0.1, target[1] + 0.1),
                 )
-            self.tissue = TissueLayer(
-                cid, scene, tissue_bounds[0], tissue_bounds[1], patch_size=patch_size
-            )
+            self.tissue: TissueLayer | SkinSurface
+            if tissue == "surface":
+                hands = tuple(hand_probes(arm) for arm in self.arms)
+                self.tissue = SkinSurface(cid, scene, hands, self.physics_dt)
+            else:
+                self.tissue = TissueLayer(
+                    cid, scene, tissue_bounds[0], tissue_bounds[1], patch_size=patch_size
+                )
         except BaseException:
             self.close()
             raise

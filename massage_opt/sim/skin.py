@@ -1,0 +1,408 @@
+"""The mannequin's soft tissue as the scene's analytic skin: the region law applied to each
+hand from the depth of its contact geometry under the surface. PyBullet integrates only the
+arms.
+
+The skin is the smooth surface of :class:`massage_opt.model.body.Scene` (the one the OCP's
+clearance constraint uses). Each hand's collision primitives, read from its URDF, become
+*probes*: points (with a radius: 0 for a point on a box face, ``r`` for a sphere) fixed in
+the PyBullet links that carry them. Every physics step, for each arm:
+
+* a probe's depth is ``r - c``, with ``c`` the clearance of its centre along the skin
+  normal (``(z - h(x, y)) n_z``); the hand's indentation ``x`` is the deepest probe's;
+* the force is the region law ``F = k x^n (1 + lam xdot)`` (the region under the deepest
+  probe, its stiffness factor), plus a stiff stop past the tissue's thickness, with
+  ``xdot`` the indentation's change over the last physics step (``x`` is the maximum of
+  continuous functions, so it is continuous even when the deepest probe changes);
+* it is shared among the probes that are in, each ``x_i^n / sum x_j^n`` (as
+  :class:`~massage_opt.sim.tissue.TissueLayer` shares it among its patches), pushes along
+  their share-weighted skin normal (a flat palm in the lumbar hollow rests on its rim:
+  the normals of the rim's two sides cancel sideways) and is applied to each probe's link
+  at the probes' share-weighted point with ``applyExternalForce``. Oiled skin: no
+  friction, as on the patch layer.
+* every probe near the skin is evaluated every 8 physics steps; in between, the deepest
+  one is tracked (one point: a lower bound of the indentation, equal to second order in
+  the hand's turn over 8 ms), with the shares, direction and region of the last full
+  evaluation.
+
+Each arm meets the law on its own, as on the patch layer (one connected group of patches
+per tool). The force plate reads the sum of the arms' forces.
+
+Why: a patch layer makes PyBullet set up a contact against a 30-60 link multibody for
+every hand-patch pair, every step; that is most of a simulated second's cost
+(benchmarks/bench_sim.py measures both). Here the cost is a few NumPy operations on the
+probes of the shapes near the skin. What it leaves out: the patches' 50 g of mass (the
+tissue has none), so an impact's first millisecond is the law's, not a rigid collision's.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from massage_opt._validate import finite_array, positive
+from massage_opt.errors import UnknownName
+from massage_opt.model.body import Scene, Tissue
+from massage_opt.model.collision import arm_geometry, hand_links
+
+#: Spacing [m] of the probes on a box face: a flat pad on the curved back meets it at its
+#: edge or inside, and a 1 cm grid finds the deepest point to within (1 cm)^2 / (8 R),
+#: under 0.1 mm on this body's curvature radii (>= 0.15 m).
+FACE_SPACING = 0.01
+_STOP_STIFFNESS = 2.0e5  # [N/m] past the tissue's thickness: the bone / table
+
+
+@dataclass(frozen=True)
+class HandProbes:
+    """One arm's probes in parts (a box face, a sphere, a cylinder's axis), fixed in the
+    PyBullet links that carry them. Vectors are in the link's centre-of-mass frame [m].
+
+    Attributes:
+        body: PyBullet body id of the arm.
+        links: PyBullet link index of each part (G,).
+        points: Per part, probe centres (P_g, 3) [m].
+        radii: Per part, probe radii (P_g,) [m].
+        centres: Centre of each part (G, 3) [m].
+        axes: Two half-axis vectors of each part (G, 2, 3) [m] (a face's half sides, a
+            cylinder's half length, zeros for a sphere): with ``radius``, the part's
+            extent along a direction ``n`` is ``radius + sum |axis . n|``.
+        radius: Rounding radius of each part (G,) [m] (0 for a face).
+        facing: Outward unit normal of each face (G, 3) (zeros for a rounded part).
+    """
+
+    body: int
+    links: tuple[int, ...]
+    points: tuple[np.ndarray, ...]
+    radii: tuple[np.ndarray, ...]
+    centres: np.ndarray
+    axes: np.ndarray
+    radius: np.ndarray
+    facing: np.ndarray
+
+
+#: A part is evaluated when its lowest point along the skin normal at its centre is within
+#: this of the skin [m]: more than the skin's rise under the widest face (the palm's sag,
+#: about 5 mm; :mod:`massage_opt.model.footprint`).
+_NEAR = 0.015
+#: A face is evaluated only when it faces the skin (outward normal . skin normal below
+#: this): of the faces that share a box's lowest edge or corner one always does, by at
+#: least 1/sqrt(3), and the faces share their edges' probes.
+_FACING = -0.2
+#: Physics steps between two evaluations of every probe near the skin (in between, the
+#: deepest probe is tracked): the hand moves under 10 mm in 8 ms at 1.2 m/s (a strike),
+#: inside :data:`_NEAR`'s margin over the sag.
+_FULL = 8
+
+
+@dataclass(frozen=True)
+class _Contact:
+    """What a full evaluation found: the deepest probe (its link's row, its centre in that
+    link's frame [m], its radius [m]), per link in contact (PyBullet link, row, share of
+    the force, share-weighted point in the link's frame [m]), the force's direction
+    (world, unit), and the region under the deepest probe with its tissue (all kept until
+    the next full evaluation, 8 ms at most)."""
+
+    row: int
+    point: np.ndarray
+    radius: float
+    points: list[tuple[int, int, float, np.ndarray]]
+    normal: tuple[float, float, float]
+    region: str
+    tissue: Tissue
+
+    @property
+    def rows(self) -> list[int]:
+        """The link rows to read: the deepest probe's first, then the loaded links'."""
+        return [self.row] + [r for _, r, _, _ in self.points if r != self.row]
+
+
+def _grid(half: float) -> np.ndarray:
+    n = max(2, math.ceil(2 * half / FACE_SPACING) + 1)
+    return np.linspace(-half, half, n)
+
+
+def _shape_parts(shape) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]]:
+    """The parts of a collision shape in its own frame: (probe centres (P, 3) [m], probe
+    radii (P,) [m], half axes (2, 3) [m], rounding radius [m], outward face normal (3,))."""
+    none = np.zeros(3)
+    if isinstance(shape, coal.Sphere):
+        r = float(shape.radius)
+        return [(np.zeros((1, 3)), np.array([r]), np.zeros((2, 3)), r, none)]
+    if isinstance(shape, coal.Cylinder):
+        # spheres along the axis: exact on the side (how a bar or a finger meets the skin),
+        # rounded at the ends
+        r, h = float(shape.radius), float(shape.halfLength)
+        z = np.linspace(-h, h, max(2, math.ceil(2 * h / (0.5 * r)) + 1))
+        pts = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
+        return [(pts, np.full(z.size, r), np.array([[0.0, 0.0, h], none]), r, none)]
+    if isinstance(shape, coal.Box):
+        half = np.array(shape.halfSide, dtype=float)
+    else:  # any other shape: its local bounding box
+        shape.computeLocalAABB()
+        half = (np.array(shape.aabb_local.max_) - np.array(shape.aabb_local.min_)) / 2
+    parts = []
+    for axis in range(3):  # the two faces normal to each axis, a grid on each
+        a, b = [i for i in range(3) if i != axis]
+        ga, gb = np.meshgrid(_grid(half[a]), _grid(half[b]), indexing="ij")
+        axes = np.zeros((2, 3))
+        axes[0, a], axes[1, b] = half[a], half[b]
+        for sign in (-1.0, 1.0):
+            face = np.zeros((ga.size, 3))
+            face[:, a], face[:, b], face[:, axis] = ga.ravel(), gb.ravel(), sign * half[axis]
+            normal = np.zeros(3)
+            normal[axis] = sign
+            parts.append((face, np.zeros(ga.size), axes, 0.0, normal))
+    return parts
+
+
+def _owners(urdf_path, movable: dict[str, int], default: int) -> dict[str, int]:
+    """URDF link name -> the PyBullet link that carries it: the child link of the nearest
+    movable joint above it (PyBullet merged the fixed ones), else ``default``."""
+    parent_of: dict[str, tuple[str, str]] = {}  # child link -> (parent link, joint name)
+    for joint in ET.parse(str(urdf_path)).getroot().iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parent_of[str(child.get("link"))] = (str(parent.get("link")), str(joint.get("name")))
+    owners = {}
+    for link in parent_of:
+        here, owner = link, default
+        while here in parent_of:
+            up, joint = parent_of[here]
+            if joint in movable:
+                owner = movable[joint]
+                break
+            here = up
+        owners[link] = owner
+    return owners
+
+
+def hand_probes(arm) -> HandProbes:
+    """The probes of an arm's hand (a :class:`~massage_opt.sim.world.ArmHandle`, at its
+    initial configuration with the hand joints at 0), from its robot's URDF collision
+    primitives on the tool side."""
+    p, cid = arm._p, arm._client
+    robot = arm.robot
+    geometry = arm_geometry(robot)
+    tool_side = hand_links(robot)
+    data = robot.model.createData()
+    q, _ = arm.joint_state()
+    pin.forwardKinematics(robot.model, data, q)
+    owners = _owners(robot.urdf_path, arm.hand_joints, max(arm.arm_joints))
+    coms: dict[int, pin.SE3] = {}
+    links, points, radii, centres, axes, radius, facing = [], [], [], [], [], [], []
+    for obj in geometry.geometryObjects:
+        link = robot.model.frames[obj.parentFrame].name
+        if link not in tool_side:
+            continue
+        owner = owners.get(link, max(arm.arm_joints))
+        if owner not in coms:
+            state = p.getLinkState(arm.body, owner, physicsClientId=cid)
+            rotation = pin.Quaternion(state[1][3], *state[1][:3]).matrix()
+            coms[owner] = pin.SE3(rotation, np.array(state[0]))
+        # the shape in the link's frame (a placement is in its joint's frame)
+        joint = arm.base * data.oMi[obj.parentJoint]
+        shape_in_link = coms[owner].inverse() * joint * obj.placement
+        rot, pos = shape_in_link.rotation, shape_in_link.translation
+        for pts, r, ax, rounding, normal in _shape_parts(obj.geometry):
+            local = pts @ rot.T + pos
+            links.append(owner)
+            points.append(local)
+            radii.append(r)
+            centres.append(0.5 * (local.min(axis=0) + local.max(axis=0)))
+            axes.append(ax @ rot.T)
+            radius.append(rounding)
+            facing.append(rot @ normal)
+    return HandProbes(arm.body, tuple(links), tuple(points), tuple(radii), np.array(centres),
+                      np.array(axes), np.array(radius), np.array(facing))  # fmt: skip
+
+
+@dataclass
+class SkinState:
+    """Every arm's contact after a physics step (arrays of shape (A,), one per arm).
+
+    Attributes:
+        depth: Indentation of each hand [m] (0 off the skin).
+        rate: Its rate of change [m/s].
+        force: Tissue force on each hand [N] (what the force plate sums).
+    """
+
+    depth: np.ndarray
+    rate: np.ndarray
+    force: np.ndarray
+
+
+class SkinSurface:
+    """The scene's skin, pressed by the probes of every arm's hand.
+
+    Args:
+        client: PyBullet physics client id.
+        scene: The patient scene (surface, regions and their tissue).
+        hands: The probes of each arm (:func:`hand_probes`), in the world's arm order.
+        physics_dt: The physics step [s] (the indentation rate's difference).
+    """
+
+    #: Name of the model, as :data:`massage_opt.sim.world.TISSUE_MODELS` lists it.
+    kind = "surface"
+    body = None  # no PyBullet body: nothing for a hand to collide with
+
+    def __init__(
+        self, client: int, scene: Scene, hands: tuple[HandProbes, ...], physics_dt: float
+    ) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.client = client
+        self.scene = scene
+        self.hands = tuple(hands)
+        self.dt = positive("physics_dt", physics_dt)
+        self.n = sum(len(r) for h in self.hands for r in h.radii)  # probes, for the log
+        self._factor = {name: 1.0 for name in scene.regions}
+        self.offset = np.zeros(3)
+        a = len(self.hands)
+        self._previous = np.zeros(a)
+        self._forces = [(0.0, 0.0, 0.0)] * a
+        self._by_body = {h.body: i for i, h in enumerate(self.hands)}
+        # each hand's links read once a step, and each group's row among them
+        self._links = [(sorted(set(h.links)), np.array([sorted(set(h.links)).index(k)
+                                                        for k in h.links], dtype=int))
+                       for h in self.hands]  # fmt: skip
+        self._contact: list[_Contact | None] = [None] * a
+        self._count = 0
+        self.state = SkinState(np.zeros(a), np.zeros(a), np.zeros(a))
+
+    # -- driving ---------------------------------------------------------------------------
+    def step(self) -> SkinState:
+        """Read every hand's pose and apply its tissue force for the next physics step."""
+        depth, force = np.zeros(len(self.hands)), np.zeros(len(self.hands))
+        full = self._count % _FULL == 0
+        self._count += 1
+        for i, hand in enumerate(self.hands):
+            contact = self._full(i, hand) if full or self._contact[i] is None else None
+            contact = contact or self._contact[i]
+            depth[i], force[i] = self._apply(i, hand, contact) if contact else (0.0, 0.0)
+        rate = (depth - self._previous) / self.dt
+        self._previous = depth
+        self.state = SkinState(depth, rate, force)
+        return self.state
+
+    def _full(self, i: int, hand: HandProbes) -> _Contact | None:
+        """Evaluate every probe near the skin: the deepest, and each link's share-weighted
+        point and share (kept, in the link's frame, until the next full evaluation)."""
+        p, scene = self._p, self.scene
+        links, row = self._links[i]
+        states = p.getLinkStates(hand.body, links, physicsClientId=self.client)
+        pos = np.array([s[0] for s in states]) - self.offset
+        rot = np.array([p.getMatrixFromQuaternion(s[1]) for s in states]).reshape(-1, 3, 3)
+        # only the parts whose lowest point is near the skin, and faces that face it
+        pr, rr = pos[row], rot[row]
+        centres = pr + np.einsum("gij,gj->gi", rr, hand.centres)
+        z, gx, gy = scene.surface_height_gradient(centres[:, 0], centres[:, 1])
+        n = np.column_stack([-gx, -gy, np.ones_like(gx)])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        axes = np.einsum("gij,gkj->gki", rr, hand.axes)
+        extent = hand.radius + np.abs(np.einsum("gki,gi->gk", axes, n)).sum(axis=1)
+        lowest = (centres[:, 2] - z) * n[:, 2] - extent
+        facing = np.einsum("gij,gj,gi->g", rr, hand.facing, n)
+        near = np.flatnonzero((lowest < _NEAR) & ((facing < _FACING) | (hand.radius > 0)))
+        self._contact[i] = None
+        if near.size == 0:
+            return None
+        local = np.concatenate([hand.points[g] for g in near])
+        radii = np.concatenate([hand.radii[g] for g in near])
+        owner = np.concatenate([np.full(len(hand.radii[g]), row[g]) for g in near])
+        pts = np.einsum("pij,pj->pi", rot[owner], local) + pos[owner]
+        z, gx, gy = scene.surface_height_gradient(pts[:, 0], pts[:, 1])
+        depths = radii - (pts[:, 2] - z) / np.sqrt(1.0 + gx * gx + gy * gy)
+        deepest = int(np.argmax(depths))
+        if depths[deepest] <= -_NEAR:  # nothing within reach of the skin before the next
+            return None
+        try:
+            region = scene.region_at(float(pts[deepest, 0]), float(pts[deepest, 1]))
+        except Exception:  # off the body: no tissue there
+            return None
+        exponent = region.tissue.exponent
+        share = np.maximum(depths, 0.0) ** exponent
+        if share.sum() <= 0.0:  # not in yet: the whole force at the deepest probe
+            share = np.zeros_like(depths)
+            share[deepest] = 1.0
+        share /= share.sum()
+        # the force's direction: the loaded probes' skin normals, share-weighted (a flat
+        # palm in a hollow rests on its rim; the rims' sideways pushes cancel)
+        normal = share @ np.column_stack([-gx, -gy, np.ones_like(gx)])
+        normal /= np.linalg.norm(normal)
+        points = []
+        for r in np.unique(owner[share > 0]):
+            w = share[owner == r]
+            at = (w @ local[owner == r]) / w.sum()
+            points.append((int(links[r]), int(r), float(w.sum()), at))
+        contact = _Contact(int(owner[deepest]), local[deepest], float(radii[deepest]), points,
+                           tuple(normal.tolist()), region.name, region.tissue)  # fmt: skip
+        self._contact[i] = contact
+        return contact
+
+    def _apply(self, i: int, hand: HandProbes, contact: _Contact) -> tuple[float, float]:
+        """The law at the contact's deepest probe, where the hand is now, applied to each
+        link at its share-weighted point. Between two full evaluations the deepest probe
+        is tracked: its depth is a lower bound of the hand's, equal to it to second order
+        in the hand's turn over the few steps."""
+        p, cid, scene = self._p, self.client, self.scene
+        links = self._links[i][0]
+        states = p.getLinkStates(hand.body, [links[r] for r in contact.rows],
+                                 physicsClientId=cid)  # fmt: skip
+        frames = {}
+        for r, st in zip(contact.rows, states, strict=True):
+            frames[r] = (np.array(st[0]) - self.offset,
+                         np.array(p.getMatrixFromQuaternion(st[1])).reshape(3, 3))  # fmt: skip
+        pos, rot = frames[contact.row]
+        x0, y0, z0 = (rot @ contact.point + pos).tolist()
+        gx, gy = scene.surface_gradient(x0, y0)
+        nz = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
+        x = contact.radius - (z0 - scene.surface_height(x0, y0)) * nz
+        if x <= 0.0:
+            return 0.0, 0.0
+        tissue = contact.tissue
+        rate = (x - self._previous[i]) / self.dt
+        law = self._factor[contact.region] * tissue.stiffness * x**tissue.exponent
+        f = max(law * (1.0 + tissue.damping * rate), 0.0)
+        f += _STOP_STIFFNESS * max(x - tissue.thickness, 0.0)
+        normal = contact.normal
+        self._forces[i] = (f * normal[0], f * normal[1], f * normal[2])
+        for link, r, share, at in contact.points:
+            lpos, lrot = frames[r]
+            p.applyExternalForce(hand.body, link, [f * share * c for c in normal],
+                                 (lrot @ at + lpos + self.offset).tolist(), p.WORLD_FRAME,
+                                 physicsClientId=cid)  # fmt: skip
+        return x, f
+
+    def contact_force(self, body: int) -> tuple[float, float, float]:
+        """Force [N] (world axes) the skin exerts on the hand of the arm ``body`` (a
+        PyBullet body id) for the latest step."""
+        return self._forces[self._by_body[body]]
+
+    @property
+    def plate_force(self) -> float:
+        """Total force the tissue transmits to the table [N] (the force plate, tared)."""
+        return float(self.state.force.sum())
+
+    # -- faults ----------------------------------------------------------------------------
+    def set_region_stiffness(self, region: str, factor: float) -> None:
+        """Scale region ``region``'s stiffness k by ``factor`` (> 0) from now on: a patient
+        who tenses (factor > 1) or relaxes. Factors do not compound: 1.0 restores it."""
+        if region not in self.scene.regions:
+            raise UnknownName("region", region, self.scene.regions)
+        self._factor[region] = positive("factor", factor)
+
+    def region_stiffness_factor(self, region: str) -> float:
+        """The factor last set for ``region`` (1.0 by default)."""
+        return self._factor.get(region, 1.0)
+
+    def shift(self, offset) -> None:
+        """Move the whole skin (the patient moves) by ``offset`` (3,) [m] in world."""
+        self.offset = finite_array("offset", offset, (3,)).copy()
+
+
+__all__ = ["HandProbes", "SkinState", "SkinSurface", "hand_probes"]
