@@ -1,7 +1,9 @@
 """Benchmark of the technique OCPs: per technique and solver, build time, cold and warm
 solve time, iterations (median of REPEATS runs), on this machine.
 
-Build: Opti problem + solver creation (SX expansion) + first initial guess. IK guess: the
+Build: Opti problem + solver creation (SX expansion) + first initial guess, measured as
+the time to the end of the first solve less a cold solve from the same guess (Opti creates
+its solver inside the first solve). IK guess: the
 chained IK along the template that seeds a cold solve (not inside "cold"). Cold: the solve
 from that guess. Warm: the solve from the previous solution and its multipliers. The beat
 is benchmarked at the paper robot's 1.00 Hz with the 16.5 cm stroke (the expert's 2.79 Hz
@@ -36,12 +38,13 @@ def bench(technique, solver, robot, scene, knots, repeats, period=None, amplitud
         t0 = time.perf_counter()
         ocp = build_ocp(problem, robot, scene, knots=knots, solver=solver,
                         period=period, amplitude=amplitude)  # fmt: skip
-        first = solve_ocp(ocp, check=False)  # creates the solver (expand) + first solve
-        builds.append(time.perf_counter() - t0 - first.solve_time)
+        solve_ocp(ocp, check=False)  # creates the solver (expand) in the first solve
+        to_first = time.perf_counter() - t0
         t1 = time.perf_counter()
         initial_guess(robot, scene, problem.tool, ocp.template, ocp.knot_times()[:-1])
         guesses.append(time.perf_counter() - t1)
         cold = solve_ocp(ocp, check=False)
+        builds.append(to_first - cold.solve_time)
         warm = solve_ocp(ocp, warm_start=cold, check=False)
         colds.append(cold.solve_time)
         warms.append(warm.solve_time)
@@ -74,8 +77,8 @@ def main() -> None:
         nearest = plan("beat", robot, scene, knots=args.knots, accept_nearest=True)
         beat_meta = dict(nearest.info.as_dict(), **nearest.meta,
                          search_wall=time.perf_counter() - t0)  # fmt: skip
-    print(f"OCP benchmark, median of {args.repeats} runs (times in ms; build excludes the "
-          "first solve, which also creates the solver)")  # fmt: skip
+    print(f"OCP benchmark, median of {args.repeats} runs (times in ms; build includes the "
+          "solver's creation: the first solve less a cold solve)")  # fmt: skip
     head = (f"{'technique':<9} {'solver':<7} {'N':>4} {'build':>8} {'IK guess':>8} "
             f"{'cold':>8} {'warm':>8} "
             f"{'it cold':>8} {'it warm':>8} {'max viol':>9} ok")  # fmt: skip

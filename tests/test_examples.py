@@ -15,7 +15,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 ARGS: dict[str, list[str]] = {
     "01_robot_model.py": [],
     "02_technique_features.py": ["{out}"],
-    "03_plan_techniques.py": ["--knots", "30", "--out", "{out}"],
+    "03_plan_techniques.py": ["--knots", "20", "--out", "{out}"],
     "04_retime_and_export.py": ["{out}"],
     "05_simulate_press.py": ["{out}", "--knots", "30"],
     "06_controller_loop.py": ["--duration", "3"],

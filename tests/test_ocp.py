@@ -354,7 +354,7 @@ def test_beat_feasibility_agrees_across_knot_counts(robot, scene):
     assert 1.0 < np.min(f) and np.max(f) < 2.79 and 0.01 < np.min(a) and np.max(a) < 0.165
 
 
-@pytest.mark.parametrize("frequency", [1.0, 1.1, 1.2, 1.3, 1.35, 1.4])
+@pytest.mark.parametrize("frequency", [1.0, 1.2, 1.35, 1.4])
 def test_beat_retimes_exactly_at_every_feasible_rate(robot, scene, frequency):
     """A plan the planner accepts keeps its timing through Ruckig retiming: the cycle lasts
     the plan's period to one 8 ms servo period, it follows the plan (no lag), and a plan

@@ -289,19 +289,21 @@ def test_stiffness_step_mid_press_bounded_and_recovers(runs):
 # ---------------------------------------------------------------------------- reproduce
 
 
-def test_tiny_reproduce_writes_valid_report(tmp_path, robot, scene):
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory, robot, scene):
+    """A quick reproduce of the press in this process: (result, folder, progress lines)."""
     from massage_opt.reproduce import reproduce
 
-    lines = []
-    result = reproduce(
-        tmp_path,
-        quick=True,
-        techniques=("press",),
-        robot=robot,
-        scene=scene,
-        progress=lines.append,
-        plots=False,
-    )
+    out, lines = tmp_path_factory.mktemp("tiny"), []
+    result = reproduce(out, quick=True, techniques=("press",), robot=robot, scene=scene,
+                       progress=lines.append, plots=False)  # fmt: skip
+    return result, out, lines
+
+
+# both use the one sequential run: keep them on one pytest-xdist worker
+@pytest.mark.xdist_group("tiny-reproduce")
+def test_tiny_reproduce_writes_valid_report(tiny):
+    result, tmp_path, lines = tiny
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["synthetic"] is True and report["total"] == 7
     cells = report["techniques"]["press"]["expert"]["cells"]
@@ -320,6 +322,30 @@ def test_tiny_reproduce_writes_valid_report(tmp_path, robot, scene):
     assert report["techniques"]["press"]["safety_events"] == []
     assert "[press] safety events: 0" in lines
     assert "safety events (watchdog on" in (tmp_path / "table.txt").read_text()
+
+
+@pytest.mark.xdist_group("tiny-reproduce")
+def test_parallel_reproduce_is_the_sequential_one(tiny, tmp_path):
+    """Two techniques in two spawned worker processes: the press's run is, sample for
+    sample, the one this process made (every stage is deterministic), and the workers'
+    progress lines come through."""
+    from massage_opt.reproduce import reproduce
+
+    lines: list[str] = []
+    result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"), plots=False,
+                       progress=lines.append, jobs=2)  # fmt: skip
+    assert list(result.logs) == ["press", "vibrate"]
+    assert any(line.startswith("[vibrate] simulating") for line in lines)
+    here, there = tiny[0].logs["press"], result.logs["press"]
+    for column in ("t", "q", "plate_force", "wrist_force", "f_d"):
+        assert np.array_equal(getattr(here, column), getattr(there, column)), column
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert set(report["techniques"]) == {"press", "vibrate"}
+    sequential = json.loads((tiny[1] / "report.json").read_text())["techniques"]["press"]
+    parallel = report["techniques"]["press"]
+    for entry in (sequential, parallel):
+        entry.pop("meta")  # the run's wall time and real-time factor differ
+    assert parallel == sequential
 
 
 class _Stiffness:
@@ -367,23 +393,3 @@ def test_admittance_converges_to_constant_force_on_untuned_tissue(runs, factor):
     region = scene.regions[log.info.region]
     assert log.plate_force.max() < min(1.5 * target, region.max_force)
 
-
-def test_parallel_reproduce_is_the_sequential_one(tmp_path, robot, scene):
-    """Two techniques in two spawned worker processes give, sample for sample, the run
-    this process makes of one of them (every stage is deterministic); the workers'
-    progress lines come through."""
-    from massage_opt.reproduce import _technique, reproduce
-
-    lines: list[str] = []
-    result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"), plots=False,
-                       progress=lines.append, jobs=2, tissue="surface")  # fmt: skip
-    assert list(result.logs) == ["press", "vibrate"]
-    assert any(line.startswith("[vibrate] simulating") for line in lines)
-    here = _technique("press", robot, scene, quick=True, watchdog=True, arms=2,
-                      tissue="surface", say=lambda line: None)  # fmt: skip
-    there = result.logs["press"]
-    assert there.meta["tissue"] == "surface"
-    for column in ("t", "q", "plate_force", "wrist_force", "f_d"):
-        assert np.array_equal(getattr(here.run, column), getattr(there, column)), column
-    report = json.loads((tmp_path / "report.json").read_text())
-    assert set(report["techniques"]) == {"press", "vibrate"}

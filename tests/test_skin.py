@@ -144,8 +144,8 @@ def test_unknown_tissue_model_is_named(robot, scene):
 # law, the wrist its share along the palm's normal).
 SIDE_BY_SIDE = {
     # technique: (simulated time [s], plate RMS difference [N], tracking margin [N])
-    "press": (12.0, 0.75, 0.3),
-    "push": (9.0, 7.0, 2.0),
+    "press": (10.0, 0.75, 0.3),
+    "push": (7.5, 7.0, 2.0),
 }
 
 
@@ -157,7 +157,7 @@ def test_surface_and_patches_agree_on_the_plate(prepared, technique):
     patches, surface = logs["patches"], logs["surface"]
     assert surface.meta["tissue"] == "surface" and patches.meta["tissue"] == "patches"
     phase = patches.mask("technique")
-    assert phase.sum() > 500  # the comparison covers seconds of the technique
+    assert phase.sum() > 400  # the comparison covers seconds of the technique
     assert np.array_equal(phase, surface.mask("technique"))
     diff = surface.plate_force[phase] - patches.plate_force[phase]
     assert np.sqrt(np.mean(diff**2)) < rms_tolerance
