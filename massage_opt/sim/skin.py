@@ -45,9 +45,9 @@ import numpy as np
 import pinocchio as pin
 
 from massage_opt._validate import finite_array, positive
-from massage_opt.errors import UnknownName
 from massage_opt.model.body import Scene, Tissue
 from massage_opt.model.collision import arm_geometry, hand_links
+from massage_opt.sim.tissue import TissueModel
 
 #: Spacing [m] of the probes on a box face: a flat pad on the curved back meets it at its
 #: edge or inside, and a 1 cm grid finds the deepest point to within (1 cm)^2 / (8 R),
@@ -235,7 +235,7 @@ class SkinState:
     force: np.ndarray
 
 
-class SkinSurface:
+class SkinSurface(TissueModel):
     """The scene's skin, pressed by the probes of every arm's hand.
 
     Args:
@@ -383,18 +383,9 @@ class SkinSurface:
         PyBullet body id) for the latest step."""
         return self._forces[self._by_body[body]]
 
-    @property
-    def plate_force(self) -> float:
-        """Total force the tissue transmits to the table [N] (the force plate, tared)."""
-        return float(self.state.force.sum())
-
     # -- faults ----------------------------------------------------------------------------
-    def set_region_stiffness(self, region: str, factor: float) -> None:
-        """Scale region ``region``'s stiffness k by ``factor`` (> 0) from now on: a patient
-        who tenses (factor > 1) or relaxes. Factors do not compound: 1.0 restores it."""
-        if region not in self.scene.regions:
-            raise UnknownName("region", region, self.scene.regions)
-        self._factor[region] = positive("factor", factor)
+    def _scale(self, region: str, factor: float) -> None:
+        self._factor[region] = factor
 
     def region_stiffness_factor(self, region: str) -> float:
         """The factor last set for ``region`` (1.0 by default)."""

@@ -37,8 +37,10 @@ patches' weight (tared).
 
 from __future__ import annotations
 
+import abc
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +86,56 @@ class PatchState:
     force: np.ndarray
 
 
-class TissueLayer:
+class TissueModel(abc.ABC):
+    """What :class:`~massage_opt.sim.world.World` needs of a tissue model: a step before
+    each physics step, the force on each hand, the plate, and the patient faults.
+
+    Attributes:
+        kind: The model's name (:data:`massage_opt.sim.world.TISSUE_MODELS`).
+        scene: The patient scene.
+        n: Elements of the model (patches, probes), for the run log.
+        state: The latest step's state; its ``force`` (N,) [N] is what the plate sums.
+    """
+
+    kind: str
+    scene: Scene
+    n: int
+    state: Any
+
+    @abc.abstractmethod
+    def step(self) -> Any:
+        """Read the hands and set the tissue's forces for the next physics step."""
+
+    @abc.abstractmethod
+    def contact_force(self, body: int) -> tuple[float, float, float]:
+        """Force [N] (world axes) the tissue exerts on PyBullet body ``body`` (a hand)."""
+
+    @abc.abstractmethod
+    def region_stiffness_factor(self, region: str) -> float:
+        """The factor last set for ``region`` (1.0 by default)."""
+
+    @abc.abstractmethod
+    def shift(self, offset) -> None:
+        """Move the whole patient by ``offset`` (3,) [m] in world (not cumulative)."""
+
+    @abc.abstractmethod
+    def _scale(self, region: str, factor: float) -> None:
+        """Scale a known region's stiffness by a checked ``factor`` from now on."""
+
+    @property
+    def plate_force(self) -> float:
+        """Total force the tissue transmits to the table [N] (the force plate, tared)."""
+        return float(self.state.force.sum())
+
+    def set_region_stiffness(self, region: str, factor: float) -> None:
+        """Scale region ``region``'s stiffness k by ``factor`` (> 0) from now on: a patient
+        who tenses (factor > 1) or relaxes. Factors do not compound: 1.0 restores it."""
+        if region not in self.scene.regions:
+            raise UnknownName("region", region, self.scene.regions)
+        self._scale(region, positive("factor", factor))
+
+
+class TissueLayer(TissueModel):
     """A grid of skin patches covering ``x_range`` x ``y_range`` of the scene's surface.
 
     Args:
@@ -276,20 +327,9 @@ class TissueLayer:
             fz += fn * n[2] + f1 * d1[2] + f2 * d2[2]
         return fx, fy, fz
 
-    @property
-    def plate_force(self) -> float:
-        """Total force the tissue transmits to the table [N] (the force plate, tared)."""
-        return float(self.state.force.sum())
-
     # -- faults ----------------------------------------------------------------------------
-    def set_region_stiffness(self, region: str, factor: float) -> None:
-        """Scale region ``region``'s stiffness k by ``factor`` (> 0) from now on: a patient
-        who tenses (factor > 1) or relaxes. Factors do not compound: 1.0 restores it."""
-        if region not in self.scene.regions:
-            raise UnknownName("region", region, self.scene.regions)
-        f = positive("factor", factor)
-        mask = np.array([r == region for r in self.regions], dtype=bool)
-        self._factor[mask] = f
+    def _scale(self, region: str, factor: float) -> None:
+        self._factor[np.array([r == region for r in self.regions], dtype=bool)] = factor
 
     def region_stiffness_factor(self, region: str) -> float:
         """The factor last set for ``region`` (1.0 by default)."""
@@ -305,4 +345,4 @@ class TissueLayer:
         )
 
 
-__all__ = ["PatchState", "TissueLayer"]
+__all__ = ["PatchState", "TissueLayer", "TissueModel"]

@@ -47,7 +47,7 @@ from massage_opt.model.robot import Robot
 from massage_opt.sim.display import require_display
 from massage_opt.sim.sensors import ForcePlate, ForceSample, WristSensor
 from massage_opt.sim.skin import SkinSurface, hand_probes
-from massage_opt.sim.tissue import TissueLayer
+from massage_opt.sim.tissue import TissueLayer, TissueModel
 from massage_opt.units import SERVO_PERIOD
 
 log = logging.getLogger(__name__)
@@ -588,7 +588,7 @@ class World:
                     (target[0] - 0.1, target[0] + 0.1),
                     (target[1] - 0.1, target[1] + 0.1),
                 )
-            self.tissue: TissueLayer | SkinSurface
+            self.tissue: TissueModel
             if tissue == "surface":
                 hands = tuple(hand_probes(arm) for arm in self.arms)
                 self.tissue = SkinSurface(cid, scene, hands, self.physics_dt)
