@@ -154,6 +154,11 @@ def test_fatrop_and_warm_start(robot, scene):
     np.testing.assert_allclose(fat.q, ref.q, atol=2e-3)
     with pytest.raises(UnknownName, match="solver"):
         solve_ocp(ocp, solver="snopt")
+    # a cold solve after the warm ones starts from the IK guess with zero multipliers, as
+    # the first did (Opti keeps the last solve's multipliers unless told otherwise)
+    again = solve_ocp(ocp, solver="ipopt")
+    assert again.iterations == ref.iterations and again.status == ref.status
+    np.testing.assert_allclose(again.q, ref.q, atol=1e-9)
 
 
 @pytest.fixture(scope="module")
