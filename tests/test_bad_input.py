@@ -453,6 +453,9 @@ BAD_CLI = [
     ("info", ["info", "--arm", "no_such_arm"]),
     ("simulate", ["simulate", "no_such_problem"]),
     ("reproduce", ["reproduce", "--technique", "tickle"]),
+    ("simulate", ["simulate", "press", "--tissue", "gel"]),
+    ("reproduce", ["reproduce", "--tissue", "gel"]),
+    ("reproduce", ["reproduce", "--jobs", "0"]),
 ]
 
 

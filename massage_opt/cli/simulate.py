@@ -24,6 +24,7 @@ from massage_opt.planner import load_plan
 from massage_opt.problem import load_problem
 from massage_opt.sim.display import require_display
 from massage_opt.sim.run import simulate
+from massage_opt.sim.world import TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES
 from massage_opt.timing import Trajectory, load_trajectory
 
@@ -37,6 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, help="stop after this simulated time [s]")
     parser.add_argument("--out", default=None, help="run log CSV (default <technique>_run.csv)")
     parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    parser.add_argument(
+        "--tissue", choices=TISSUE_MODELS, default="patches",
+        help="tissue model: the PyBullet patch layer (default) or the analytic skin (faster)",
+    )  # fmt: skip
     parser.add_argument(
         "--no-watchdog", action="store_true",
         help="run without the safety watchdog (default: on, ISO/TS 15066 limits)",
@@ -84,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     log = simulate(
         source, robot, scene, duration=args.duration, progress=progress, gui=args.gui,
-        watchdog=not args.no_watchdog,
+        watchdog=not args.no_watchdog, tissue=args.tissue,
     )  # fmt: skip
     technique = log.technique or "run"
     out = Path(args.out or f"{technique}_run.csv")
