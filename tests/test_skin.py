@@ -129,6 +129,22 @@ def test_stiffness_shift_and_removal(world, scene):
 _FULL_STEPS = 9  # more than one full evaluation of the probes (8 physics steps)
 
 
+def test_lift_off_and_a_body_rising_into_the_hand_act_at_once(world, scene):
+    """Between two full evaluations the contact is tracked: a hand lifted off feels no
+    force from the next step on, and a hand clear of the skin, which is looked at only as
+    often as it could reach it, feels the body that rises into it at the next step."""
+    _place(world, "palm", 0.01)
+    world.tissue.step()
+    assert world.tissue.step().force[0] > 10.0
+    _place(world, "palm", -0.02)  # 2 cm up, within one full evaluation's window
+    assert world.tissue.step().force[0] == 0.0
+    assert world.tissue.contact_force(world.body) == (0.0, 0.0, 0.0)
+    for _ in range(_FULL_STEPS):  # clear of the skin: the hand is looked at less often
+        world.tissue.step()
+    world.shift_body([0.0, 0.0, 0.03])  # the patient rises 3 cm (into the palm)
+    assert world.tissue.step().force[0] > 10.0
+
+
 def test_unknown_tissue_model_is_named(robot, scene):
     with pytest.raises(UnknownName, match="surface"):
         World(robot, scene, tissue="gel")

@@ -96,6 +96,9 @@ _FACING = -0.2
 #: deepest probe is tracked): the hand moves under 10 mm in 8 ms at 1.2 m/s (a strike),
 #: inside :data:`_NEAR`'s margin over the sag.
 _FULL = 8
+#: The fastest a hand's part moves [m/s], above the beat's strikes (about 1.2 m/s): a hand
+#: clear of the skin is looked at again before it could reach it.
+_FASTEST = 2.0
 
 
 @dataclass(frozen=True)
@@ -271,6 +274,7 @@ class SkinSurface(TissueModel):
                                                         for k in h.links], dtype=int))
                        for h in self.hands]  # fmt: skip
         self._contact: list[_Contact | None] = [None] * a
+        self._wait = [0] * a  # physics steps a hand clear of the skin is not looked at
         self._count = 0
         self.state = SkinState(np.zeros(a), np.zeros(a), np.zeros(a))
 
@@ -281,9 +285,15 @@ class SkinSurface(TissueModel):
         full = self._count % _FULL == 0
         self._count += 1
         for i, hand in enumerate(self.hands):
-            contact = self._full(i, hand) if full or self._contact[i] is None else None
-            contact = contact or self._contact[i]
-            depth[i], force[i] = self._apply(i, hand, contact) if contact else (0.0, 0.0)
+            if full or (self._contact[i] is None and self._wait[i] <= 0):
+                self._full(i, hand)
+            else:
+                self._wait[i] -= 1
+            contact = self._contact[i]
+            if contact is None:
+                self._forces[i] = (0.0, 0.0, 0.0)
+                continue
+            depth[i], force[i] = self._apply(i, hand, contact)
         rate = (depth - self._previous) / self.dt
         self._previous = depth
         self.state = SkinState(depth, rate, force)
@@ -310,6 +320,8 @@ class SkinSurface(TissueModel):
         near = np.flatnonzero((lowest < _NEAR) & ((facing < _FACING) | (hand.radius > 0)))
         self._contact[i] = None
         if near.size == 0:
+            # clear of the skin: no part can reach it for this many steps at the fastest
+            self._wait[i] = int((float(lowest.min()) - 0.002) / (_FASTEST * self.dt))
             return None
         local = np.concatenate([hand.points[g] for g in near])
         radii = np.concatenate([hand.radii[g] for g in near])
@@ -362,6 +374,7 @@ class SkinSurface(TissueModel):
         gx, gy = scene.surface_gradient(x0, y0)
         nz = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
         x = contact.radius - (z0 - scene.surface_height(x0, y0)) * nz
+        self._forces[i] = (0.0, 0.0, 0.0)
         if x <= 0.0:
             return 0.0, 0.0
         tissue = contact.tissue
@@ -394,6 +407,7 @@ class SkinSurface(TissueModel):
     def shift(self, offset) -> None:
         """Move the whole skin (the patient moves) by ``offset`` (3,) [m] in world."""
         self.offset = finite_array("offset", offset, (3,)).copy()
+        self._wait = [0] * len(self.hands)  # the skin moved: look at every hand again
 
 
 __all__ = ["HandProbes", "SkinState", "SkinSurface", "hand_probes"]
