@@ -404,3 +404,19 @@ def test_links_keep_off_the_table_and_the_body(robot, scene, prepared):
     at_home = SimpleNamespace(q=np.array([robot.q_home]))
     assert on_table.violation(at_home) > 0.02
     assert clear.violation(at_home) == 0.0
+
+
+def test_a_fatrop_beat_retimes_with_toppra(robot, scene):
+    """Found while profiling: the fatrop beat at 1 Hz (its 60 knots) gave TOPPRA samples
+    whose velocities left their accelerations' trapezoid by more than the jerk limit allows
+    (``acceleration consistency``), which the tightening did not look at: retime raised
+    LimitViolation. The tightening now counts that gap as jerk between samples."""
+    from massage_opt.timing import retime
+
+    base = load_problem("beat").with_solver(solver="fatrop", knots=60)
+    p = plan(dataclasses.replace(base, timing=dataclasses.replace(base.timing, frequency=1.0)),
+             robot, scene)  # fmt: skip
+    assert p.solver == "fatrop" and p.success
+    traj = retime(p, robot.limits, method="toppra")
+    assert traj.check(robot.limits).ok
+    assert traj.duration >= 1.0  # TOPPRA's own timing: no faster than the plan allows

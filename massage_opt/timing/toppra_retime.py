@@ -487,7 +487,13 @@ def toppra_samples(
             "acceleration": float(np.max(np.abs(ddq) / limits.acceleration)),
         }
         if jerk and len(t) > 1:
-            out["jerk"] = float(np.max(np.abs(np.diff(ddq, axis=0)) / period / limits.jerk))
+            # the jerk between samples, twice: the accelerations' differences, and how far
+            # the velocities' differences leave the accelerations' trapezoid (the bound
+            # Trajectory.check holds them to, "acceleration consistency")
+            jrk = np.abs(np.diff(ddq, axis=0)) / period
+            gap = np.abs(np.diff(dq, axis=0) - 0.5 * period * (ddq[1:] + ddq[:-1]))
+            out["jerk"] = float(max(np.max(jrk / limits.jerk),
+                                    np.max(gap / (limits.jerk * period**2 / 4 + 1e-9))))
         if tool_speed is not None:
             out["tool_speed"] = float(np.max(tool_speed.speeds(q, dq)) / tool_speed.max_speed)
         return out
