@@ -234,12 +234,19 @@ class Scene:
         """(dz/dx, dz/dy) [-] of the skin surface at (x, y) [m]."""
         return _gradient(x, y)
 
-    def surface_height_gradient(
-        self, x: np.ndarray, y: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World z [m] and (dz/dx, dz/dy) [-] of the skin at NumPy points (x, y) [m] in one
-        pass: the simulation's skin evaluates both for every probe, every physics step, so
-        the bumps are broadcast in a few array operations instead of a loop."""
+    def surface_height_gradient(self, x: Any, y: Any) -> tuple[Any, Any, Any]:
+        """World z [m] and (dz/dx, dz/dy) [-] of the skin at (x, y) [m] in one pass, for
+        NumPy arrays or Python floats: the simulation's skin evaluates both for every probe
+        and every physics step, so the bumps' exponentials are computed once, broadcast
+        over arrays in a few operations."""
+        if isinstance(x, float) and isinstance(y, float):
+            z, dx = self.table_height + _BASE_HEIGHT - _LATERAL_CURVATURE * y * y, 0.0
+            for a, c, w in _BUMPS:
+                u = (x - c) / w
+                bump = a * math.exp(-u * u)
+                z += bump
+                dx += bump * u * (-2.0 / w)
+            return z, dx, -2.0 * _LATERAL_CURVATURE * y
         a, c, w = _BUMP_ARRAYS
         u = (x[..., None] - c) / w
         bumps = a * np.exp(-u * u)

@@ -110,9 +110,9 @@ class _Contact:
     the next full evaluation, 8 ms at most)."""
 
     row: int
-    point: np.ndarray
+    point: tuple[float, float, float]
     radius: float
-    points: list[tuple[int, int, float, np.ndarray]]
+    points: list[tuple[int, int, float, tuple[float, float, float]]]
     normal: tuple[float, float, float]
     region: str
     tissue: Tissue
@@ -221,6 +221,15 @@ def hand_probes(arm) -> HandProbes:
             facing.append(rot @ normal)
     return HandProbes(arm.body, tuple(links), tuple(points), tuple(radii), np.array(centres),
                       np.array(axes), np.array(radius), np.array(facing))  # fmt: skip
+
+
+def _transform(frame, point) -> list[float]:
+    """World point of ``point`` (3 floats, in a link's frame) for the link's PyBullet state
+    ``frame`` (position, row-major rotation matrix of 9 floats)."""
+    (px, py, pz), r = frame
+    x, y, z = point
+    return [px + r[0] * x + r[1] * y + r[2] * z, py + r[3] * x + r[4] * y + r[5] * z,
+            pz + r[6] * x + r[7] * y + r[8] * z]  # fmt: skip
 
 
 @dataclass
@@ -350,8 +359,9 @@ class SkinSurface(TissueModel):
         for r in np.unique(owner[share > 0]):
             w = share[owner == r]
             at = (w @ local[owner == r]) / w.sum()
-            points.append((int(links[r]), int(r), float(w.sum()), at))
-        contact = _Contact(int(owner[deepest]), local[deepest], float(radii[deepest]), points,
+            points.append((int(links[r]), int(r), float(w.sum()), tuple(at.tolist())))
+        contact = _Contact(int(owner[deepest]), tuple(local[deepest].tolist()),
+                           float(radii[deepest]), points,
                            tuple(normal.tolist()), region.name, region.tissue)  # fmt: skip
         self._contact[i] = contact
         return contact
@@ -361,19 +371,20 @@ class SkinSurface(TissueModel):
         link at its share-weighted point. Between two full evaluations the deepest probe
         is tracked: its depth is a lower bound of the hand's, equal to it to second order
         in the hand's turn over the few steps."""
+        # plain floats: one point and a few links, where NumPy's per-call cost would
+        # dominate (this runs every physics step)
         p, cid, scene = self._p, self.client, self.scene
         links = self._links[i][0]
         states = p.getLinkStates(hand.body, [links[r] for r in contact.rows],
                                  physicsClientId=cid)  # fmt: skip
-        frames = {}
-        for r, st in zip(contact.rows, states, strict=True):
-            frames[r] = (np.array(st[0]) - self.offset,
-                         np.array(p.getMatrixFromQuaternion(st[1])).reshape(3, 3))  # fmt: skip
-        pos, rot = frames[contact.row]
-        x0, y0, z0 = (rot @ contact.point + pos).tolist()
-        gx, gy = scene.surface_gradient(x0, y0)
+        frames = {r: (st[0], p.getMatrixFromQuaternion(st[1]))
+                  for r, st in zip(contact.rows, states, strict=True)}  # fmt: skip
+        ox, oy, oz = self.offset.tolist()
+        x0, y0, z0 = _transform(frames[contact.row], contact.point)
+        x0, y0, z0 = x0 - ox, y0 - oy, z0 - oz
+        height, gx, gy = scene.surface_height_gradient(x0, y0)
         nz = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
-        x = contact.radius - (z0 - scene.surface_height(x0, y0)) * nz
+        x = contact.radius - (z0 - height) * nz
         self._forces[i] = (0.0, 0.0, 0.0)
         if x <= 0.0:
             return 0.0, 0.0
@@ -385,9 +396,8 @@ class SkinSurface(TissueModel):
         normal = contact.normal
         self._forces[i] = (f * normal[0], f * normal[1], f * normal[2])
         for link, r, share, at in contact.points:
-            lpos, lrot = frames[r]
             p.applyExternalForce(hand.body, link, [f * share * c for c in normal],
-                                 (lrot @ at + lpos + self.offset).tolist(), p.WORLD_FRAME,
+                                 _transform(frames[r], at), p.WORLD_FRAME,
                                  physicsClientId=cid)  # fmt: skip
         return x, f
 

@@ -428,21 +428,26 @@ class ArmHandle:
         return target, rate
 
     # -- one physics step (called by World.step) -------------------------------------------------
-    def _drive(self, h: tuple[float, ...], t_next: float) -> None:
-        """Send the servo targets for the physics step ending at ``t_next`` [s]: the cubic
-        Hermite point ``h`` (:func:`_hermite`) between the period's two commands, and the
-        vibration joint's target."""
+    def _interpolate(self, weights: np.ndarray) -> None:
+        """The period's servo targets at every physics step at once: the cubic Hermite
+        ``weights`` (substeps, 8) (:func:`_hermite`) applied to the period's two commands."""
+        ends = np.stack([self._q_from, self._dq_from, self._q_to, self._dq_to])  # (4, n)
+        self._q_steps = weights[:, :4] @ ends
+        self._dq_steps = weights[:, 4:] @ ends
+        self._q_lists, self._dq_lists = self._q_steps.tolist(), self._dq_steps.tolist()
+
+    def _drive(self, k: int, t_next: float) -> None:
+        """Send the servo targets for physics step ``k`` of the period (ending at ``t_next``
+        [s]): the period's interpolated commands (:meth:`_interpolate`), and the vibration
+        joint's target."""
         p, cid = self._p, self._client
-        q0, dq0, q1, dq1 = self._q_from, self._dq_from, self._q_to, self._dq_to
-        q = h[0] * q0 + h[1] * dq0 + h[2] * q1 + h[3] * dq1
-        dq = h[4] * q0 + h[5] * dq0 + h[6] * q1 + h[7] * dq1
-        self._q_now, self._dq_now = q, dq
+        self._q_now, self._dq_now = self._q_steps[k], self._dq_steps[k]
         p.setJointMotorControlArray(
             self.body,
             self.arm_joints,
             p.POSITION_CONTROL,
-            targetPositions=list(q),
-            targetVelocities=list(dq),
+            targetPositions=self._q_lists[k],
+            targetVelocities=self._dq_lists[k],
             forces=self._forces,
             positionGains=self._kp,
             velocityGains=self._kd,
@@ -557,9 +562,9 @@ class World:
             )
         self.substeps = int(round(sub))
         # the interpolation weights are the same every period: computed once
-        self._hermite = [
+        self._hermite = np.array([
             _hermite(k / self.substeps, self.control_period) for k in range(1, self.substeps + 1)
-        ]
+        ])  # fmt: skip
         specs = [(first_arm_name, robot, scene.robot_base, q0), *_arm_specs(more_arms)]
         names = [s[0] for s in specs]
         if not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
@@ -696,9 +701,11 @@ class World:
         p, cid = self._p, self.client
         arms, tissue, plate = self.arms, self.tissue, self.plate
         T, dt = self.control_period, self.physics_dt
-        for k, h in enumerate(self._hermite, start=1):
+        for arm in arms:
+            arm._interpolate(self._hermite)
+        for k in range(1, self.substeps + 1):
             for arm in arms:
-                arm._drive(h, self.t + dt)
+                arm._drive(k - 1, self.t + dt)
             tissue.step()
             p.stepSimulation(physicsClientId=cid)
             self.t += dt
