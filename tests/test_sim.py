@@ -291,12 +291,14 @@ def test_stiffness_step_mid_press_bounded_and_recovers(runs):
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory, robot, scene):
-    """A quick reproduce of the press in this process: (result, folder, progress lines)."""
+    """A quick reproduce of the press in this process, on the analytic skin (the patch
+    layer runs in the other simulation tests; the skin makes this pair of reproduce tests
+    40 s shorter): (result, folder, progress lines)."""
     from massage_opt.reproduce import reproduce
 
     out, lines = tmp_path_factory.mktemp("tiny"), []
     result = reproduce(out, quick=True, techniques=("press",), robot=robot, scene=scene,
-                       progress=lines.append, plots=False)  # fmt: skip
+                       progress=lines.append, plots=False, tissue="surface")  # fmt: skip
     return result, out, lines
 
 
@@ -333,10 +335,11 @@ def test_parallel_reproduce_is_the_sequential_one(tiny, tmp_path):
 
     lines: list[str] = []
     result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"), plots=False,
-                       progress=lines.append, jobs=2)  # fmt: skip
+                       progress=lines.append, jobs=2, tissue="surface")  # fmt: skip
     assert list(result.logs) == ["press", "vibrate"]
     assert any(line.startswith("[vibrate] simulating") for line in lines)
     here, there = tiny[0].logs["press"], result.logs["press"]
+    assert here.meta["tissue"] == there.meta["tissue"] == "surface"
     for column in ("t", "q", "plate_force", "wrist_force", "f_d"):
         assert np.array_equal(getattr(here, column), getattr(there, column)), column
     report = json.loads((tmp_path / "report.json").read_text())
