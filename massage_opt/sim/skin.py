@@ -116,11 +116,8 @@ class _Contact:
     normal: tuple[float, float, float]
     region: str
     tissue: Tissue
-
-    @property
-    def rows(self) -> list[int]:
-        """The link rows to read: the deepest probe's first, then the loaded links'."""
-        return [self.row] + [r for _, r, _, _ in self.points if r != self.row]
+    rows: list[int]  # the link rows to read: the deepest probe's first, then the loaded links'
+    read: list[int]  # their PyBullet link indices (read every physics step until the next)
 
 
 def _grid(half: float) -> np.ndarray:
@@ -223,6 +220,11 @@ def hand_probes(arm) -> HandProbes:
                       np.array(axes), np.array(radius), np.array(facing))  # fmt: skip
 
 
+def _normals(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """The skin's upward normals (P, 3), unnormalized, from its gradient (dz/dx, dz/dy)."""
+    return np.column_stack([-gx, -gy, np.ones_like(gx)])
+
+
 def _transform(frame, point) -> list[float]:
     """World point of ``point`` (3 floats, in a link's frame) for the link's PyBullet state
     ``frame`` (position, row-major rotation matrix of 9 floats)."""
@@ -279,9 +281,10 @@ class SkinSurface(TissueModel):
         self._forces = [(0.0, 0.0, 0.0)] * a
         self._by_body = {h.body: i for i, h in enumerate(self.hands)}
         # each hand's links read once a step, and each group's row among them
-        self._links = [(sorted(set(h.links)), np.array([sorted(set(h.links)).index(k)
-                                                        for k in h.links], dtype=int))
-                       for h in self.hands]  # fmt: skip
+        self._links = []
+        for h in self.hands:
+            unique = sorted(set(h.links))
+            self._links.append((unique, np.array([unique.index(k) for k in h.links])))
         self._contact: list[_Contact | None] = [None] * a
         self._wait = [0] * a  # physics steps a hand clear of the skin is not looked at
         self._count = 0
@@ -320,7 +323,7 @@ class SkinSurface(TissueModel):
         pr, rr = pos[row], rot[row]
         centres = pr + np.einsum("gij,gj->gi", rr, hand.centres)
         z, gx, gy = scene.surface_height_gradient(centres[:, 0], centres[:, 1])
-        n = np.column_stack([-gx, -gy, np.ones_like(gx)])
+        n = _normals(gx, gy)
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         axes = np.einsum("gij,gkj->gki", rr, hand.axes)
         extent = hand.radius + np.abs(np.einsum("gki,gi->gk", axes, n)).sum(axis=1)
@@ -353,16 +356,18 @@ class SkinSurface(TissueModel):
         share /= share.sum()
         # the force's direction: the loaded probes' skin normals, share-weighted (a flat
         # palm in a hollow rests on its rim; the rims' sideways pushes cancel)
-        normal = share @ np.column_stack([-gx, -gy, np.ones_like(gx)])
+        normal = share @ _normals(gx, gy)
         normal /= np.linalg.norm(normal)
         points = []
         for r in np.unique(owner[share > 0]):
             w = share[owner == r]
             at = (w @ local[owner == r]) / w.sum()
             points.append((int(links[r]), int(r), float(w.sum()), tuple(at.tolist())))
-        contact = _Contact(int(owner[deepest]), tuple(local[deepest].tolist()),
-                           float(radii[deepest]), points,
-                           tuple(normal.tolist()), region.name, region.tissue)  # fmt: skip
+        first = int(owner[deepest])
+        rows = [first] + [r for _, r, _, _ in points if r != first]
+        contact = _Contact(first, tuple(local[deepest].tolist()), float(radii[deepest]), points,
+                           tuple(normal.tolist()), region.name, region.tissue, rows,
+                           [int(links[r]) for r in rows])  # fmt: skip
         self._contact[i] = contact
         return contact
 
@@ -374,9 +379,7 @@ class SkinSurface(TissueModel):
         # plain floats: one point and a few links, where NumPy's per-call cost would
         # dominate (this runs every physics step)
         p, cid, scene = self._p, self.client, self.scene
-        links = self._links[i][0]
-        states = p.getLinkStates(hand.body, [links[r] for r in contact.rows],
-                                 physicsClientId=cid)  # fmt: skip
+        states = p.getLinkStates(hand.body, contact.read, physicsClientId=cid)
         frames = {r: (st[0], p.getMatrixFromQuaternion(st[1]))
                   for r, st in zip(contact.rows, states, strict=True)}  # fmt: skip
         ox, oy, oz = self.offset.tolist()
