@@ -22,11 +22,15 @@ last), so a failed or interrupted run leaves the previous run's files as they we
 * ``fig7.png`` -- force curve and spectrum per technique (the layout of the paper's Fig. 7);
   ``<technique>_force.png`` one per technique;
 * ``<technique>_run.csv`` -- the run logs;
+* ``index.html`` -- all of it as one self-contained web page
+  (:mod:`massage_opt.analysis.page`), and ``<technique>_replay.html`` the 3D replay of each
+  run (:mod:`massage_opt.analysis.replay`), both opened from the folder with no server;
 * ``.massage_opt_reproduce`` -- the manifest: the files this run wrote.
 
-``report.json`` lists exactly the files of the run (``files``, role -> name, itself and the
-manifest included) and carries its ``provenance`` (:func:`massage_opt.provenance.provenance`:
-versions, git commit, platform, date, command line).
+``report.json`` (its schema: ``docs/report_schema.md``) lists exactly the files of the run
+(``files``, role -> name, itself and the manifest included) and carries its
+``provenance`` (:func:`massage_opt.provenance.provenance`: versions, git commit, platform,
+date, command line).
 
 All data produced here is simulated (labelled ``synthetic``).
 """
@@ -48,8 +52,10 @@ from typing import Any
 
 from massage_opt._io import jsonable, write_text_atomic
 from massage_opt.analysis.evaluate import evaluate, hands_summary, window_mask
+from massage_opt.analysis.page import write_page
 from massage_opt.analysis.plots import plot_hands, plot_recordings, run_trace
 from massage_opt.analysis.reference import EXPERT
+from massage_opt.analysis.replay import replay_run
 from massage_opt.errors import (
     FileFormatError,
     InvalidInput,
@@ -81,6 +87,7 @@ from massage_opt.techniques import TECHNIQUES, get_technique
 log = logging.getLogger(__name__)
 
 DEFAULT_OUT = "reproduce_out"
+PAGE = "index.html"  # the run's results as one web page
 QUICK_TIME = 6.0  # [s] of technique per run with quick=True
 QUICK_CYCLES = 2
 MANIFEST = ".massage_opt_reproduce"  # the files reproduce wrote into its folder (JSON)
@@ -472,6 +479,11 @@ def _run(
         files.update(_plot(logs, evaluation, stage))
         for name, station_run in station_runs.items():
             files[f"{name}_hands"] = _plot_hands(station_run, name, stage / f"{name}_hands.png")
+        say("writing the 3D replays")
+        for name, run in logs.items():
+            arms = station_runs[name].logs if name in station_runs else run
+            files[f"{name}_replay"] = replay_run(arms, stage / f"{name}_replay.html",
+                                                 robot=robot, scene=scene).path  # fmt: skip
     table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
     for name, summary in stations.items():
         table += "\n" + station_text(name, summary)
@@ -515,9 +527,11 @@ def _run(
         "files": {
             **{k: v.name for k, v in files.items()},
             "report": "report.json",
+            "page": PAGE,
             "manifest": MANIFEST,
         },
     }
+    files["page"] = write_page(stage, _clean(report), PAGE)
     files["report"] = write_text_atomic(
         stage / "report.json", json.dumps(_clean(report), indent=2) + "\n"
     )

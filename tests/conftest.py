@@ -86,3 +86,18 @@ def station_beat(station):
 def station_beat_run(station_beat):
     """The two-arm beat simulated under the watchdog."""
     return run_station(station_beat, watchdog=True)
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory, robot, scene):
+    """A quick reproduce of the press in this process, on the analytic skin (the patch
+    layer runs in the simulation tests), with its figures, replay and page: (result,
+    folder, progress lines). Its tests are in the xdist group ``"tiny-reproduce"``, so it
+    runs once."""
+    from massage_opt.reproduce import reproduce
+
+    out, lines = tmp_path_factory.mktemp("tiny"), []
+    result = reproduce(out, quick=True, techniques=("press",), robot=robot, scene=scene,
+                       progress=lines.append, tissue="surface")  # fmt: skip
+    return result, out, lines
+

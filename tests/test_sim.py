@@ -289,20 +289,7 @@ def test_stiffness_step_mid_press_bounded_and_recovers(runs):
 # ---------------------------------------------------------------------------- reproduce
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory, robot, scene):
-    """A quick reproduce of the press in this process, on the analytic skin (the patch
-    layer runs in the other simulation tests; the skin makes this pair of reproduce tests
-    40 s shorter): (result, folder, progress lines)."""
-    from massage_opt.reproduce import reproduce
-
-    out, lines = tmp_path_factory.mktemp("tiny"), []
-    result = reproduce(out, quick=True, techniques=("press",), robot=robot, scene=scene,
-                       progress=lines.append, plots=False, tissue="surface")  # fmt: skip
-    return result, out, lines
-
-
-# both use the one sequential run: keep them on one pytest-xdist worker
+# the tests of the one sequential run (conftest.tiny) share a pytest-xdist worker
 @pytest.mark.xdist_group("tiny-reproduce")
 def test_tiny_reproduce_writes_valid_report(tiny):
     result, tmp_path, lines = tiny

@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "check": "validate a trajectory file against the robot's joint limits",
     "simulate": "run a technique in PyBullet under the admittance and log it",
     "reproduce": "plan, simulate and compare all four techniques with the paper",
+    "replay": "write (and open) the 3D replay of a saved run log",
 }
 
 

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import webbrowser
 from pathlib import Path
 
 from massage_opt._io import check_output
+from massage_opt.analysis.replay import replay_plan
 from massage_opt.cli import add_command
 from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.model.body import default_scene
@@ -37,6 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     parser.add_argument("--cycles", type=int, help="cycles in the trajectory (default: problem)")
     parser.add_argument("--out", required=True, help="output file (.json or .csv)")
+    parser.add_argument(
+        "--view", action="store_true",
+        help="also write the 3D view of the planned cycle (<out>_view.html, Meshcat, "
+        "offline) and open it when a browser can be",
+    )  # fmt: skip
     parser.set_defaults(func=run)
 
 
@@ -50,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles is not None and args.cycles < 1:
         raise InvalidInput("--cycles", args.cycles, "a whole number of cycles >= 1")
     check_output(out)  # a folder in the way or a read-only disk: say so before planning
+    view = out.with_name(out.stem + "_view.html") if args.view else None
+    if view is not None:
+        check_output(view)
     problem = load_problem(args.problem or args.technique)
     if problem.technique != args.technique:
         raise InvalidInput(
@@ -95,6 +105,11 @@ def run(args: argparse.Namespace) -> int:
         f"{result.solve_time * 1e3:.0f} ms), period {result.period:.3f} s, max violation "
         f"{result.max_violation:.2g}{note} -> {out} ({what})"
     )
+    if view is not None:
+        shown = replay_plan(result, view, robot=robot, scene=scene)
+        opened = webbrowser.open(shown.path.resolve().as_uri())
+        print(f"  3D view of the plan ({shown.frames} frames): {shown.path}"
+              + ("" if opened else " (no browser to open it here: open the file)"))  # fmt: skip
     bound = prepared.time_optimal_period
     if bound is not None:
         print(

@@ -286,6 +286,24 @@ class Scene:
         except KeyError:
             raise UnknownName("target", name, self.targets) from None
 
+    @property
+    def extent(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(x range, y range) [m] the skin is modelled over: the regions' bounding box."""
+        regions = self.regions.values()
+        x = (min(r.x_range[0] for r in regions), max(r.x_range[1] for r in regions))
+        y = (min(r.y_range[0] for r in regions), max(r.y_range[1] for r in regions))
+        return x, y
+
+    def skin_grid(self, resolution: float) -> np.ndarray:
+        """The skin at rest over :attr:`extent` as a grid (nx, ny, 3) of world points [m]
+        about ``resolution`` [m] apart (x along the first axis); :func:`grid_quads` makes
+        it a mesh."""
+        (x0, x1), (y0, y1) = self.extent
+        xs = np.linspace(x0, x1, max(2, math.ceil((x1 - x0) / resolution) + 1))
+        ys = np.linspace(y0, y1, max(2, math.ceil((y1 - y0) / resolution) + 1))
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        return np.stack([gx, gy, self.surface_height(gx, gy)], axis=-1)
+
     def transform_world_to_base(self) -> pin.SE3:
         """Pose of the world in the robot base frame (inverse of ``robot_base``)."""
         return self.robot_base.inverse()
@@ -294,6 +312,14 @@ class Scene:
         """Height [m] of world point(s) (..., 3) above the skin at rest (< 0: inside)."""
         p = finite_array("point", point)
         return p[..., 2] - self.surface_height(p[..., 0], p[..., 1])
+
+
+def grid_quads(nx: int, ny: int) -> np.ndarray:
+    """Quads (Q, 4) of vertex indices of an (nx, ny) grid flattened row by row (x first),
+    counter-clockwise seen from above when x and y are the world's."""
+    index = np.arange(nx * ny).reshape(nx, ny)
+    quads = np.stack([index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]], axis=-1)
+    return quads.reshape(-1, 4)
 
 
 def _default_regions() -> dict[str, Region]:

@@ -31,7 +31,7 @@ import pinocchio as pin
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import CollisionError, InvalidInput
 from massage_opt.model.assembly import FLANGE_LINK, HAND_URDF
-from massage_opt.model.body import Scene
+from massage_opt.model.body import Scene, grid_quads
 from massage_opt.model.robot import Robot
 from massage_opt.units import SERVO_PERIOD
 
@@ -179,7 +179,7 @@ class StationGeometry:
                 gd.deactivateAllCollisionPairs()
                 for k in self._ranges[kind]:
                     gd.activateCollisionPair(k)
-        (x0, x1), (y0, y1) = _body_extent(scene)
+        (x0, x1), (y0, y1) = scene.extent
         self._lo = np.array([x0, y0, scene.table_height])
         self._hi = np.array([x1, y1, float(np.max(mesh.vertices()[:, 2]))])
         self._arm_side = [i for i, _ in kinds["arm_body"]]
@@ -307,28 +307,17 @@ def _reach(shape) -> float:
     return float(np.linalg.norm(shape.aabb_center) + shape.aabb_radius)
 
 
-def _body_extent(scene: Scene) -> tuple[tuple[float, float], tuple[float, float]]:
-    """(x range, y range) [m] the skin is modelled over: the regions' bounding box."""
-    regions = scene.regions.values()
-    x = (min(r.x_range[0] for r in regions), max(r.x_range[1] for r in regions))
-    y = (min(r.y_range[0] for r in regions), max(r.y_range[1] for r in regions))
-    return x, y
-
-
 def _body_mesh(scene: Scene, resolution: float) -> coal.BVHModelOBBRSS:
     """Closed mesh: the skin grid on top, the same grid on the table top, walls between."""
-    (x0, x1), (y0, y1) = _body_extent(scene)
-    xs = np.linspace(x0, x1, max(2, math.ceil((x1 - x0) / resolution) + 1))
-    ys = np.linspace(y0, y1, max(2, math.ceil((y1 - y0) / resolution) + 1))
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    top = np.stack([gx, gy, scene.surface_height(gx, gy)], axis=-1).reshape(-1, 3)
+    grid = scene.skin_grid(resolution)
+    top = grid.reshape(-1, 3)
     bottom = np.column_stack([top[:, :2], np.full(len(top), scene.table_height)])
-    index = np.arange(len(top)).reshape(gx.shape)
-    quads = np.stack([index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]], axis=-1)
+    index = np.arange(len(top)).reshape(grid.shape[:2])
     ring = np.concatenate([index[:, 0], index[-1, 1:], index[-2::-1, -1], index[0, -2::-1]])
     low = len(top)  # bottom vertex = top vertex + low
     walls = np.stack([ring[:-1], ring[1:], ring[1:] + low, ring[:-1] + low], axis=-1)
-    quads = np.concatenate([quads.reshape(-1, 4), quads.reshape(-1, 4)[:, ::-1] + low, walls])
+    quads = grid_quads(*grid.shape[:2])
+    quads = np.concatenate([quads, quads[:, ::-1] + low, walls])
     tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]).astype(np.int64)
     mesh = coal.BVHModelOBBRSS()
     mesh.beginModel(len(tris), 2 * len(top))

@@ -244,6 +244,10 @@ class _ArmLoop:
             "tissue": world.tissue.kind,
             "tissue_patches": world.tissue.n,
             "tissue_bounds": bounds,
+            # where the arm stands (world): x, y, z [m], quaternion x, y, z, w (a replay
+            # places a station's arms from it)
+            "base": pin.SE3ToXYZQUAT(self.handle.base).tolist(),
+            "arm": self.handle.name,
             "watchdog": watchdog,
             "safety_events": sum(e.get("kind") == "safety" for e in self.events),
             "synthetic": True,

@@ -1,0 +1,76 @@
+"""The reproduce page and the 3D replays as files: the page is rebuilt from ``report.json``
+alone, the replay refuses bad input with one line, and ``massage-opt replay`` writes one
+for a saved run log. (They are opened in a browser in ``test_browser.py``.)"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import numpy as np
+import pytest
+
+from massage_opt.analysis.page import read_report, write_page
+from massage_opt.analysis.replay import replay_run
+from massage_opt.cli import main
+from massage_opt.errors import FileFormatError, InvalidInput, OutputError
+
+pytestmark = pytest.mark.xdist_group("tiny-reproduce")  # the one quick reproduce (conftest)
+
+
+def test_the_page_is_rebuilt_from_report_json_alone(tiny, tmp_path):
+    _, folder, _ = tiny
+    report = read_report(folder / "report.json")
+    assert report["files"]["page"] == "index.html"
+    assert report["files"]["press_replay"] == "press_replay.html"
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    (copy / "index.html").unlink()
+    write_page(copy)
+    assert (copy / "index.html").read_text() == (folder / "index.html").read_text()
+    page = (folder / "index.html").read_text()
+    assert "data:image/png;base64," in page and 'href="press_replay.html"' in page
+    assert "http://" not in page and "https://" not in page  # nothing fetched from a network
+
+
+def test_a_replay_is_self_contained(tiny):
+    _, folder, _ = tiny
+    text = (folder / "press_replay.html").read_text()
+    assert "MeshCat.Viewer" in text and "handle_command_bytearray" in text
+    assert "<script src=" not in text and "fetch(" not in text.split("MeshCat.Viewer")[-1]
+
+
+def test_bad_input_is_refused_with_one_line(tiny, tmp_path):
+    result, folder, _ = tiny
+    log = result.logs["press"]
+    with pytest.raises(InvalidInput, match="a run log, or one per arm"):
+        replay_run({}, tmp_path / "r.html")
+    with pytest.raises(OutputError, match=r"\.html"):
+        replay_run(log, tmp_path / "r.png")
+    with pytest.raises(InvalidInput, match="fps"):
+        replay_run(log, tmp_path / "r.html", fps=0.0)
+    short = dataclasses.replace(log, t=log.t[:1], q=log.q[:1])
+    with pytest.raises(InvalidInput, match="2 rows or more"):
+        replay_run(short, tmp_path / "r.html")
+    bad = dataclasses.replace(log, meta={**log.meta, "base": [0.0, 1.0]})
+    with pytest.raises(InvalidInput, match="quaternion"):
+        replay_run(bad, tmp_path / "r.html")
+    assert not list(tmp_path.iterdir())  # nothing half-written
+    (tmp_path / "x").write_text("{}")
+    with pytest.raises(FileFormatError, match="not a report"):
+        write_page(tmp_path, read_report(tmp_path / "x"))
+
+
+def test_the_cli_replays_a_saved_run_log(tiny, tmp_path, capsys):
+    result, folder, _ = tiny
+    out = tmp_path / "press.html"
+    assert main(["replay", str(folder / "press_run.csv"), "--out", str(out), "--fps", "5"]) == 0
+    line = capsys.readouterr().out
+    assert "frames" in line and str(out) in line and out.stat().st_size > 500_000
+    duration = float(result.logs["press"].t[-1] - result.logs["press"].t[0])
+    frames = int(line.split(" frames")[0].split()[-1])
+    assert frames == pytest.approx(duration * 5, abs=1.5)
+    (tmp_path / "not_a_log.csv").write_text("a,b\n1,2\n")
+    assert main(["replay", str(tmp_path / "not_a_log.csv")]) == 2
+    assert "error" in capsys.readouterr().err
+    assert np.all(np.isfinite(result.logs["press"].true_force))
