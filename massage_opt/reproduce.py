@@ -37,6 +37,7 @@ All data produced here is simulated (labelled ``synthetic``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import multiprocessing
@@ -44,7 +45,7 @@ import os
 import queue
 import shutil
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -53,7 +54,7 @@ from typing import Any
 from massage_opt._io import jsonable, write_text_atomic
 from massage_opt.analysis.evaluate import evaluate, hands_summary, window_mask
 from massage_opt.analysis.page import write_page
-from massage_opt.analysis.plots import plot_hands, plot_recordings, run_trace
+from massage_opt.analysis.plots import plot_hands, plot_joints, plot_recordings, run_trace
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.analysis.replay import replay_run
 from massage_opt.errors import (
@@ -479,10 +480,13 @@ def _run(
         files.update(_plot(logs, evaluation, stage))
         for name, station_run in station_runs.items():
             files[f"{name}_hands"] = _plot_hands(station_run, name, stage / f"{name}_hands.png")
+        for name, d in done.items():
+            files[f"{name}_joints"] = stage / f"{name}_joints.png"
+            plot_joints(d.plan, robot, d.plan_scene, files[f"{name}_joints"])
         say("writing the 3D replays")
         for name, run in logs.items():
-            arms = station_runs[name].logs if name in station_runs else run
-            files[f"{name}_replay"] = replay_run(arms, stage / f"{name}_replay.html",
+            shown = station_runs[name].logs if name in station_runs else run
+            files[f"{name}_replay"] = replay_run(shown, stage / f"{name}_replay.html",
                                                  robot=robot, scene=scene).path  # fmt: skip
     table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
     for name, summary in stations.items():
@@ -570,6 +574,7 @@ class _TechniqueRun:
     station: dict[str, Any] | None = None
     station_run: StationRun | None = None
     corrections: dict[str, Any] | None = None
+    plan_scene: Any = None  # the scene the plan was made in (a station arm's own base)
 
 
 def _technique(
@@ -593,13 +598,15 @@ def _technique(
     problem = load_problem(name)
     two = arms > 1 and get_technique(name).alternate
     say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
-    if two:
-        station = load_station(arms, robot=robot, scene=scene)
-        ready = prepare_station(problem, station, accept_nearest=True, **lengths)
-        p = next(iter(ready.plan.plans.values()))
-    else:
-        prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
-        p = prepared.plan
+    with _planner_progress(name, say):  # the feasibility search's minutes, start by start
+        if two:
+            station = load_station(arms, robot=robot, scene=scene)
+            ready = prepare_station(problem, station, accept_nearest=True, **lengths)
+            arm, p = next(iter(ready.plan.plans.items()))
+            plan_scene = station.arm(arm).scene
+        else:
+            prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
+            p, plan_scene = prepared.plan, scene
     times["plan"] = time.perf_counter() - t0
     say(
         f"[{name}] planned in {times['plan']:.1f} s: {p.info.used.frequency:.3g} Hz"
@@ -637,7 +644,29 @@ def _technique(
             say(f"[{name}]   t = {e['t']:.3f} s: {e['cause']} {e['values']}")
     else:
         say(f"[{name}] safety watchdog off")
-    return _TechniqueRun(run, p, times, safety, summary, station_run, corrections)
+    return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene)
+
+
+@contextlib.contextmanager
+def _planner_progress(name: str, say: Callable[[str], None]) -> Iterator[None]:
+    """Pass the planner's INFO records (the feasibility search, start by start) to ``say``
+    as progress lines of technique ``name``, and only there, while the block runs."""
+    planner = logging.getLogger("massage_opt.planner")
+
+    class Forward(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            say(f"[{name}] {record.getMessage()}")
+
+    handler, level, propagate = Forward(logging.INFO), planner.level, planner.propagate
+    planner.addHandler(handler)
+    planner.setLevel(logging.INFO)
+    planner.propagate = False
+    try:
+        yield
+    finally:
+        planner.removeHandler(handler)
+        planner.setLevel(level)
+        planner.propagate = propagate
 
 
 def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any

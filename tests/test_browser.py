@@ -22,8 +22,8 @@ from matplotlib import image
 
 pytestmark = pytest.mark.xdist_group("tiny-reproduce")  # the one quick reproduce (conftest)
 
-ARTIFACTS = Path(os.environ.get("MASSAGE_OPT_ARTIFACTS",
-                                Path(__file__).resolve().parent.parent / "test-artifacts"))  # fmt: skip
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = Path(os.environ.get("MASSAGE_OPT_ARTIFACTS", ROOT / "test-artifacts"))
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,7 @@ def browser():
     except ImportError:
         webdriver = None
     if not (chromium and driver_path and webdriver):
-        why = "needs chromium, chromedriver (apt-get install chromium chromium-driver) and selenium"
+        why = "needs chromium, chromedriver (apt-get install chromium chromium-driver), selenium"
         if os.environ.get("MASSAGE_OPT_REQUIRE_BROWSER") == "1":
             pytest.fail(why)
         pytest.skip(why)

@@ -101,6 +101,9 @@ def test_every_planned_trajectory_passes_check(technique, tmp_path, capsys):
     assert "2 cycles" in capsys.readouterr().out
     assert main(["check", str(out)]) == 0
     assert "OK" in capsys.readouterr().out
+    assert main(["check", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] is True and report["violations"] == [] and report["samples"] > 100
     traj = load_trajectory(out)
     # a technique that holds a point rests on the body before it (phase "contact")
     rest = ["contact"] if technique in ("press", "vibrate") else []

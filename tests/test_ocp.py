@@ -9,6 +9,7 @@ Small N (30-40 knots) keeps the file fast; the shipped problems use 60-100 (benc
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from types import SimpleNamespace
 
@@ -227,9 +228,19 @@ def test_cli_plan_writes_atomically_and_fails_cleanly(tmp_path, capsys):
     from massage_opt.cli import main
 
     out = tmp_path / "press.json"
-    assert main(["plan", "press", "--knots", "30", "--out", str(out)]) == 0
+    # --json: the result alone on stdout, the messages on stderr; --view: the plan in 3D
+    argv = ["plan", "press", "--knots", "30", "--out", str(out), "--json", "--view",
+            "--plot", str(tmp_path / "joints.png")]  # fmt: skip
+    assert main(argv) == 0
     assert load_plan(out).technique == "press"
-    assert "Solve_Succeeded" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary["status"] == "Solve_Succeeded" and summary["out"] == str(out)
+    assert summary["units"]["period"] == "s"
+    assert summary["view"] == str(tmp_path / "press_view.html")
+    assert "3D view of the plan" in captured.err and (tmp_path / "joints.png").stat().st_size
+    view = (tmp_path / "press_view.html").read_text()
+    assert "MeshCat.Viewer" in view and "Plan: press" in view
     bad = tmp_path / "bad.toml"
     bad.write_text((load_problem("press").source and open(load_problem("press").source).read())
                    .replace("knots = 200", "knots = 2"))  # fmt: skip

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import json
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -290,6 +291,13 @@ def test_cli_info_prints_the_model_and_the_twin_check(capsys):
     assert "CasADi twin vs Pinocchio on 20 random configurations" in out
     assert main(["info", "--arm", "kuka"]) == 2
     assert "known: panda, ur5, zu7" in capsys.readouterr().err
+    # -v and --json after the command, as on every command: stdout is the JSON alone
+    assert main(["info", "-v", "--json"]) == 0
+    captured = capsys.readouterr()
+    info = json.loads(captured.out)
+    assert [j["name"] for j in info["joints"]] == [f"joint_{i}" for i in range(1, 7)]
+    assert info["units"]["velocity"] == "rad/s" and info["twin"] is None
+    assert "palm" in info["frames_at_home"] and "IK of the palm" in captured.err
 
 
 @pytest.mark.parametrize(

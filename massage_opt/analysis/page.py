@@ -229,7 +229,7 @@ def _figures(report: Mapping[str, Any], folder: Path, files: Mapping[str, str]) 
             out.append(f"<p>Figure {_e(name)} is missing from the folder.</p>")
             continue
         data = base64.b64encode(path.read_bytes()).decode("ascii")
-        caption = captions.get(role, _e(role.replace("_", " ")))
+        caption = captions.get(role) or _caption(role)
         out.append(
             f'<figure><img alt="{_e(name)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{_e(name)}: {caption}</figcaption></figure>"
@@ -237,6 +237,17 @@ def _figures(report: Mapping[str, Any], folder: Path, files: Mapping[str, str]) 
     if len(out) == 1:
         out.append("<p>No figures in this run (--no-plots).</p>")
     return "\n".join(out)
+
+
+def _caption(role: str) -> str:
+    name, _, kind = role.rpartition("_")
+    texts = {
+        "figure": "force (plate) with f_d, the expert's band and the window; its spectrum",
+        "joints": "each joint's position, velocity, acceleration and jerk over the planned "
+        "cycle as a fraction of its limit, and the tool speed near the body against its limit",
+        "hands": "the plate (every hand) above each hand's wrist force: who strikes when",
+    }
+    return f"{_e(name)}: {texts.get(kind, _e(kind))}"
 
 
 def _replays(files: Mapping[str, str]) -> str:

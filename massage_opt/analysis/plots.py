@@ -31,7 +31,11 @@ from massage_opt.analysis.evaluate import window_mask
 from massage_opt.analysis.features import Spectrum, segments, spectrum
 from massage_opt.analysis.recording import Recording
 from massage_opt.errors import InvalidInput, UnknownTechnique
+from massage_opt.model.geometry import ToolOnBody
+from massage_opt.ocp.solve import sample_solution
 from massage_opt.techniques import TECHNIQUE_REGISTRY
+from massage_opt.timing.near_body import NEAR_BODY_DISTANCE
+from massage_opt.units import NEAR_BODY_SPEED
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -518,6 +522,75 @@ def plot_hands(
     return fig
 
 
+def plot_joints(
+    plan: Any,
+    robot: Any,
+    scene: Any,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    near_distance: float = NEAR_BODY_DISTANCE,
+    speed_limit: float = NEAR_BODY_SPEED,
+) -> Figure:
+    """Each joint's position, velocity, acceleration and jerk over the planned cycle as a
+    fraction of its limit (±1 is the limit; the position's range maps to [-1, 1]), and the
+    tool's speed against ``speed_limit`` [m/s] where it is within ``near_distance`` [m] of
+    the skin. The cycle is sampled exactly between the knots (piecewise cubic, 8 samples per
+    interval).
+
+    Parameters
+    ----------
+    plan : Plan
+        A planned cycle (:func:`massage_opt.planner.plan`).
+    robot, scene
+        The arm (its limits) and the scene (the skin).
+    path : str or os.PathLike, optional
+        Where to save the figure (atomically), or None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t, q, dq, ddq, jerk = sample_solution(plan.solution, refine=8)
+    lim = robot.limits
+    mid, half = (lim.upper + lim.lower) / 2, (lim.upper - lim.lower) / 2
+    rows = [("position", (q - mid) / half), ("velocity", dq / lim.velocity),
+            ("acceleration", ddq / lim.acceleration), ("jerk", jerk / lim.jerk)]  # fmt: skip
+    tool = ToolOnBody(robot, plan.tool_frame, scene)
+    speed = np.array([tool.state_speed(qi, dqi) for qi, dqi in zip(q, dq, strict=True)])
+    clearance = scene.clearance(np.array([tool.pose(qi).translation for qi in q]))
+    fig = Figure(figsize=(11, 11), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(rows) + 1, 1, sharex=True)
+    for ax, (name, frac) in zip(axes, rows, strict=False):
+        for j, joint in enumerate(robot.joint_names):
+            ax.plot(t, frac[:, j], lw=1.0, label=joint)
+        ax.axhline(1.0, color="r", lw=1.0, ls="--")
+        ax.axhline(-1.0, color="r", lw=1.0, ls="--")
+        worst = float(np.max(np.abs(frac)))
+        ax.set_ylabel(f"{name}\n/ limit [-]")
+        ax.set_title(f"{name}: at most {worst:.1%} of the limit", fontsize=9, loc="left")
+    axes[0].legend(ncol=len(robot.joint_names), fontsize=8, loc="upper right")
+    near = clearance < near_distance
+    ax = axes[-1]
+    ax.plot(t, speed, color="k", lw=1.0, label="tool speed")
+    top = speed.max(initial=speed_limit) * 1.1
+    ax.fill_between(t, 0, top, where=near, color="tab:orange", alpha=0.2,
+                    label=f"within {near_distance * 100:.0f} cm of the skin")  # fmt: skip
+    ax.axhline(speed_limit, color="r", lw=1.0, ls="--", label=f"{speed_limit} m/s")
+    ax.set_ylabel("tool speed [m/s]")
+    ax.set_xlabel("cycle time [s]")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"Planned {plan.technique} cycle at {plan.frequency:.3g} Hz against the "
+                 f"limits of {robot.name} (limits: red dashes)")  # fmt: skip
+    if path is not None:
+        _save(fig, Path(path))
+    return fig
+
+
 def _save(fig: Figure, path: Path) -> None:
     check_output(path, suffixes=plot_suffixes())  # matplotlib would say "Format 'xyz' is..."
     fmt = path.suffix.lstrip(".").lower() or "png"
@@ -530,6 +603,7 @@ __all__ = [
     "ZOOM_MIN_CYCLES",
     "ForceTrace",
     "plot_hands",
+    "plot_joints",
     "plot_recordings",
     "plot_suffixes",
     "run_trace",

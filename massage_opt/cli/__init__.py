@@ -5,8 +5,10 @@ line and exit code 2, Ctrl-C (SIGINT) and SIGTERM one line and exit code 130 and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
+import json
 import logging
 import os
 import sys
@@ -29,10 +31,25 @@ COMMANDS: dict[str, str] = {
 }
 
 
+def _common() -> argparse.ArgumentParser:
+    """The options every subcommand takes (also before the command: ``massage-opt -v plan``)."""
+    common = argparse.ArgumentParser(add_help=False)
+    # SUPPRESS: unset here leaves the value the top level gave
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="log progress details on stderr")  # fmt: skip
+    common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
+                        help="print the result as one JSON document on stdout (the messages "
+                        "go to stderr)")  # fmt: skip
+    return common
+
+
 def add_command(subparsers: argparse._SubParsersAction, name: str) -> argparse.ArgumentParser:
-    """The subparser of command ``name``, with its help line (:data:`COMMANDS`)."""
+    """The subparser of command ``name``, with its help line (:data:`COMMANDS`) and the
+    common options (``-v``, ``--json``). A command's ``run(args)`` leaves its result, the
+    ``--json`` document, in ``args.summary`` (JSON-ready: ``massage_opt._io.jsonable``)."""
     text = COMMANDS[name]
-    return subparsers.add_parser(name, help=text, description=text[0].upper() + text[1:] + ".")
+    return subparsers.add_parser(name, help=text, description=text[0].upper() + text[1:] + ".",
+                                 parents=[_common()])  # fmt: skip
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
@@ -48,6 +65,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "lists a command's options.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    parser.add_argument("--json", action="store_true",
+                        help="print the result as JSON on stdout, messages on stderr")  # fmt: skip
     parser.add_argument("--version", action="version", version=f"massage-opt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, text in COMMANDS.items():
@@ -78,7 +97,14 @@ def _run(argv: list[str] | None, guard: ExitOnSignal) -> int:
         level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s"
     )
     try:
-        code = int(args.func(args) or 0)
+        if args.json:  # stdout holds the JSON document alone
+            with contextlib.redirect_stdout(sys.stderr):
+                code = int(args.func(args) or 0)
+            # the commands leave JSON-ready data (massage_opt._io.jsonable): numpy stays
+            # out of the front door
+            print(json.dumps(getattr(args, "summary", {}), indent=2, allow_nan=False))
+        else:
+            code = int(args.func(args) or 0)
         raise_if_interrupted()  # CasADi may have swallowed the handler's exception
         return code
     except MassageOptError as exc:

@@ -12,14 +12,13 @@ overrides it). A run log is simulated, so its data is synthetic."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
 
 import numpy as np
 
 from massage_opt._csv import sniff_file
-from massage_opt._io import check_output
+from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.compare import compare
 from massage_opt.analysis.features import FEATURE_NAMES, FEATURE_UNITS, FeatureWarning
 from massage_opt.analysis.plots import ForceTrace, plot_recordings, plot_suffixes
@@ -37,7 +36,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="CSV file: a recording with columns time_s,force_N, or a run log",
     )
-    parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument(
         "--technique",
         metavar="NAME",
@@ -110,7 +108,7 @@ def handler(args: argparse.Namespace) -> int:
             "comparison": comparison.to_dict() if comparison else None,
             "plot": args.plot,
         }
-        print(json.dumps(out, indent=2))
+        args.summary = jsonable(out)
         return 0
     print(
         f"{args.recording}: {_kind(rec, log)}, {feats.n} samples at {feats.rate:.6g} Hz, "

@@ -4,9 +4,11 @@ limits; print each violation (sample, joint, value, limit) and exit 1 if there i
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
+from massage_opt._io import jsonable
 from massage_opt.cli import add_command
 from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.limits import JointLimits
@@ -75,6 +77,13 @@ def run(args: argparse.Namespace) -> int:
     if jerk is None:
         jerk = bool(traj.meta.get("timing", {}).get("jerk_limited", True))
     result = traj.check(limits, tol=args.tol, jerk=jerk)
+    args.summary = jsonable({
+        "file": str(args.trajectory), "ok": result.ok, "samples": traj.n_samples,
+        "duration": traj.duration, "period": traj.period, "limits": source, "jerk_checked": jerk,
+        "summary": result.summary(), "n_violations": result.n_violations,
+        "violations": [dataclasses.asdict(v) for v in result.violations[: max(args.max_print, 0)]],
+        "units": {"duration": "s", "period": "s", "time": "s"},
+    })  # fmt: skip
     print(
         f"{args.trajectory}: {traj.n_samples} samples, {traj.duration:.3f} s at "
         f"{traj.period * 1e3:g} ms, {traj.n_joints} joints; limits of {source}"

@@ -5,11 +5,13 @@ imports CasADi: without it the command starts in well under a second)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import time
 
 import numpy as np
 
+from massage_opt._io import jsonable
 from massage_opt.cli import add_command
 from massage_opt.model.kinematics import frame_pose, solve_ik
 from massage_opt.model.robot import KNOWN_ARMS, load_robot
@@ -73,6 +75,23 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         result = solve_ik(robot, target, "palm")
         times.append(time.perf_counter() - t0)
+    args.summary = jsonable({
+        "robot": robot.name, "urdf": str(robot.urdf_path),
+        "joints": [{"name": name, "lower": lim.lower[i], "upper": lim.upper[i],
+                    "velocity": lim.velocity[i], "acceleration": lim.acceleration[i],
+                    "jerk": lim.jerk[i], "q_home": robot.q_home[i]}
+                   for i, name in enumerate(robot.joint_names)],
+        "frames_at_home": {frame: {"position": frame_pose(robot, robot.q_home, frame).translation,
+                                   "z_axis": frame_pose(robot, robot.q_home, frame).rotation[:, 2]}
+                           for frame in (*robot.tool_frames, robot.sensor_frame,
+                                         robot.flange_frame)},
+        "twin": dataclasses.asdict(check) if args.twin else None,
+        "ik": {"position_error": result.position_error, "iterations": result.iterations,
+               "time": float(np.median(times))},
+        "units": {"lower": "rad", "upper": "rad", "velocity": "rad/s",
+                  "acceleration": "rad/s^2", "jerk": "rad/s^3", "position": "m",
+                  "position_error": "m", "time": "s"},
+    })  # fmt: skip
     print(
         f"IK of the palm from q_home to q_home + 0.2 rad: position error "
         f"{result.position_error:.1e} m, {result.iterations} iterations, "

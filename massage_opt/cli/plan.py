@@ -13,7 +13,8 @@ import math
 import webbrowser
 from pathlib import Path
 
-from massage_opt._io import check_output
+from massage_opt._io import check_output, jsonable
+from massage_opt.analysis.plots import plot_joints, plot_suffixes
 from massage_opt.analysis.replay import replay_plan
 from massage_opt.cli import add_command
 from massage_opt.errors import InvalidInput, UnknownTechnique
@@ -40,6 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cycles", type=int, help="cycles in the trajectory (default: problem)")
     parser.add_argument("--out", required=True, help="output file (.json or .csv)")
     parser.add_argument(
+        "--plot", metavar="OUT.png",
+        help="draw each joint's position, velocity, acceleration and jerk over the cycle "
+        "against its limits, and the tool speed near the body against 0.25 m/s",
+    )  # fmt: skip
+    parser.add_argument(
         "--view", action="store_true",
         help="also write the 3D view of the planned cycle (<out>_view.html, Meshcat, "
         "offline) and open it when a browser can be",
@@ -57,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles is not None and args.cycles < 1:
         raise InvalidInput("--cycles", args.cycles, "a whole number of cycles >= 1")
     check_output(out)  # a folder in the way or a read-only disk: say so before planning
+    if args.plot:
+        check_output(args.plot, suffixes=plot_suffixes())
     view = out.with_name(out.stem + "_view.html") if args.view else None
     if view is not None:
         check_output(view)
@@ -105,12 +113,26 @@ def run(args: argparse.Namespace) -> int:
         f"{result.solve_time * 1e3:.0f} ms), period {result.period:.3f} s, max violation "
         f"{result.max_violation:.2g}{note} -> {out} ({what})"
     )
+    if args.plot:
+        plot_joints(result, robot, scene, args.plot)
+        print(f"  joints against their limits: {args.plot}")
     if view is not None:
         shown = replay_plan(result, view, robot=robot, scene=scene)
         opened = webbrowser.open(shown.path.resolve().as_uri())
         print(f"  3D view of the plan ({shown.frames} frames): {shown.path}"
               + ("" if opened else " (no browser to open it here: open the file)"))  # fmt: skip
     bound = prepared.time_optimal_period
+    args.summary = jsonable({
+        "technique": args.technique, "out": str(out), "format": fmt, "status": result.status,
+        "success": result.success, "solver": result.solver, "iterations": result.iterations,
+        "solve_time": result.solve_time, "period": result.period, "frequency": result.frequency,
+        "amplitude": result.amplitude, "max_violation": result.max_violation,
+        "accepted_nearest": info.accepted_nearest, "requested": info.requested,
+        "used": info.used, "time_optimal_period": bound,
+        "view": str(view) if view is not None else None, "plot": args.plot,
+        "units": {"solve_time": "s", "period": "s", "frequency": "Hz", "amplitude": "m",
+                  "time_optimal_period": "s"},
+    })  # fmt: skip
     if bound is not None:
         print(
             f"  time-optimal bound of this path (TOPPRA, rest to rest): {bound:.3f} s "

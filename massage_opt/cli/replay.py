@@ -5,11 +5,12 @@ self-contained HTML page (Meshcat, offline) and, with ``--open``, opened in the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import webbrowser
 from pathlib import Path
 
-from massage_opt._io import check_output
+from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.replay import DEFAULT_FPS, replay_run
 from massage_opt.cli import add_command
 from massage_opt.errors import InvalidInput
@@ -49,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
             raise InvalidInput("logs", [str(p) for p in args.logs], "one log per arm")
         logs[name] = log
     replay = replay_run(logs, out, fps=args.fps)
+    args.summary = jsonable({**dataclasses.asdict(replay), "path": str(replay.path),
+                             "logs": [str(p) for p in args.logs]})  # fmt: skip
     print(
         f"replay of {', '.join(replay.arms)}: {replay.frames} frames over "
         f"{replay.duration:.1f} s, peak force {replay.peak_force:.1f} N -> {replay.path} "

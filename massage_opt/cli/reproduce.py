@@ -15,7 +15,7 @@ import os
 import sys
 import time
 
-from massage_opt._io import check_output
+from massage_opt._io import check_output, jsonable
 from massage_opt.cli import add_command
 from massage_opt.reproduce import (
     DEFAULT_OUT,
@@ -80,6 +80,15 @@ def run(args: argparse.Namespace) -> int:
         jobs=jobs,
         tissue=args.tissue,
     )
+    args.summary = jsonable({
+        "out": str(result.out), "score": result.evaluation.score,
+        "paper_score": result.evaluation.paper_score, "total": result.evaluation.total,
+        "scores": result.evaluation.score_matrix(),
+        "safety_events_total": result.safety_events_total, "watchdog": result.watchdog,
+        "files": {role: str(path) for role, path in result.files.items()},
+        "real_time_factor": {n: r.meta["real_time_factor"] for n, r in result.logs.items()},
+        "wall_time": time.perf_counter() - start, "units": {"wall_time": "s"},
+    })  # fmt: skip
     print(result.evaluation.table())
     print(safety_summary(result.safety_events, result.watchdog))
     for name, summary in result.stations.items():

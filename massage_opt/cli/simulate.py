@@ -10,10 +10,14 @@ plan JSON (``massage-opt plan --out plan.json``) or a trajectory CSV/JSON (``mas
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from massage_opt._io import check_output
+import numpy as np
+from tqdm import tqdm
+
+from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.evaluate import evaluate_run
 from massage_opt.cli import add_command
 from massage_opt.errors import FileFormatError
@@ -43,13 +47,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="tissue model: the PyBullet patch layer (default) or the analytic skin (faster)",
     )  # fmt: skip
     parser.add_argument(
+        "--accept-nearest", action="store_true",
+        help="if the problem's request is infeasible, plan and run the nearest feasible "
+        "motion (default: the problem's accept_nearest)",
+    )  # fmt: skip
+    parser.add_argument(
         "--no-watchdog", action="store_true",
         help="run without the safety watchdog (default: on, ISO/TS 15066 limits)",
     )  # fmt: skip
     parser.set_defaults(func=run)
 
 
-def _load(source: str, robot: Robot, scene: Scene, cycles: int | None) -> Trajectory:
+def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
+          accept_nearest: bool) -> Trajectory:  # fmt: skip
     """The session to run from ``source`` (see the module docstring)."""
     path = Path(source)
     if path.suffix.lower() in (".csv", ".json"):
@@ -60,6 +70,9 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None) -> Trajec
                 return session_of(load_plan(path), robot, scene, cycles=cycles)
             except FileFormatError:
                 pass  # not a plan: a trajectory file then
+        if accept_nearest:
+            print("note: --accept-nearest does not apply to a saved plan or trajectory",
+                  file=sys.stderr)  # fmt: skip
         traj = load_trajectory(path)
         if cycles is not None and "approach" in set(traj.phase.tolist()):
             print("note: --cycles does not apply to a session trajectory; it runs as it is",
@@ -67,7 +80,8 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None) -> Trajec
         return session_of(traj, robot, scene, cycles=cycles)
     problem = load_problem(source)  # a name or a .toml; raises on unknown names
     print(f"planning {problem.name} ...", file=sys.stderr, flush=True)
-    return prepare(problem, robot, scene, accept_nearest=True, cycles=cycles).session
+    return prepare(problem, robot, scene, accept_nearest=accept_nearest or None,
+                   cycles=cycles).session  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,25 +96,40 @@ def run(args: argparse.Namespace) -> int:
         cycles_needed(1.0, args.cycles)  # a bad count fails before any planning
     robot = load_robot()
     scene = default_scene(robot)
-    source = _load(args.source, robot, scene, args.cycles)
+    source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
+    with tqdm(total=None, unit="s", desc="simulated", file=sys.stderr, leave=False,
+              bar_format="{desc} {n:.1f} / {total:.1f} s [{elapsed}]") as bar:  # fmt: skip
 
-    def progress(t: float, end: float) -> None:
-        print(f"  simulated {t:5.1f} / {end:.1f} s", file=sys.stderr, flush=True)
+        def progress(t: float, end: float) -> None:
+            bar.total = end
+            bar.update(t - bar.n)
 
-    log = simulate(
-        source, robot, scene, duration=args.duration, progress=progress, gui=args.gui,
-        watchdog=not args.no_watchdog, tissue=args.tissue,
-    )  # fmt: skip
+        log = simulate(
+            source, robot, scene, duration=args.duration, progress=progress, gui=args.gui,
+            watchdog=not args.no_watchdog, tissue=args.tissue,
+        )  # fmt: skip
     technique = log.technique or "run"
     out = Path(args.out or f"{technique}_run.csv")
     log.to_csv(out)
     print(f"real-time factor {log.meta['real_time_factor']:.2f}; run log: {out}")
-    if technique in TECHNIQUES:
-        result = evaluate_run(log, technique)
+    result = evaluate_run(log, technique) if technique in TECHNIQUES else None
+    if result is not None:
         print(result.expert.table())
         for channel, err in result.tracking.items():
             print(f"tracking ({channel}): RMS {err.rms:.2f} N, max {err.max:.2f} N")
     safety = [e for e in log.events if e.get("kind") == "safety"]
+    args.summary = jsonable({
+        "run_log": str(out), "technique": log.technique, "tissue": args.tissue,
+        "simulated_time": log.meta.get("simulated_time"),
+        "real_time_factor": log.meta.get("real_time_factor"),
+        "watchdog": not args.no_watchdog, "safety_events": safety,
+        "first_event": safety[0] if safety else None,
+        "peak_true_force": float(np.max(log.true_force)) if len(log.t) else None,
+        "expert": result.expert.to_dict() if result is not None else None,
+        "tracking": ({k: dataclasses.asdict(v) for k, v in result.tracking.items()}
+                     if result is not None else None),
+        "units": {"simulated_time": "s", "peak_true_force": "N", "t": "s", "tracking": "N"},
+    })  # fmt: skip
     if args.no_watchdog:
         print("safety watchdog: OFF (--no-watchdog): no safety check was made")
         return 0

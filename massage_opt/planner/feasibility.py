@@ -74,10 +74,13 @@ def _best_of_starts(ocp: Any, period: float, amplitude: float, key: Callable[[An
     amplitude [m]; return the feasible solution with the smallest ``key`` (or None), the
     statuses and the number of starts that converged to a feasible solution."""
     best, statuses, converged = None, [], 0
-    for yaw in START_YAWS:
+    for i, yaw in enumerate(START_YAWS):
         ocp.set_template(period, amplitude)
         sol = solve_ocp(ocp, yaw=math.radians(yaw))
         statuses.append(sol.status)
+        logger.info("feasibility: %s OCP, start %d/%d: %s in %.1f s (%.3g Hz, %.3g cm)",
+                    ocp.objective.replace("_", "-"), i + 1, len(START_YAWS), sol.status,
+                    sol.solve_time, 1.0 / sol.period, sol.amplitude * 100)  # fmt: skip
         if sol.template_met:
             converged += 1
             if best is None or key(sol) < key(best):

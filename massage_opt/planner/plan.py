@@ -291,6 +291,8 @@ def plan(
     accepted = False
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing
+        logger.info("%s: the fit missed the template at %.3g Hz; the feasibility OCPs "
+                    "decide", problem.technique, 1.0 / ocp.period)  # fmt: skip
         achievable, found = find_achievable(problem, robot, scene, profile, knots=ocp.knots,
                                             **speed)  # fmt: skip
         meta["achievable"] = achievable.as_dict()
