@@ -37,7 +37,6 @@ All data produced here is simulated (labelled ``synthetic``).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import multiprocessing
@@ -45,7 +44,7 @@ import os
 import queue
 import shutil
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -79,6 +78,7 @@ from massage_opt.pipeline import (
     run_station,
 )
 from massage_opt.pipeline import run as run_prepared
+from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
 from massage_opt.sim.run import StationRun
@@ -598,7 +598,7 @@ def _technique(
     problem = load_problem(name)
     two = arms > 1 and get_technique(name).alternate
     say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
-    with _planner_progress(name, say):  # the feasibility search's minutes, start by start
+    with search_progress(lambda line: say(f"[{name}] {line}")):
         if two:
             station = load_station(arms, robot=robot, scene=scene)
             ready = prepare_station(problem, station, accept_nearest=True, **lengths)
@@ -645,28 +645,6 @@ def _technique(
     else:
         say(f"[{name}] safety watchdog off")
     return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene)
-
-
-@contextlib.contextmanager
-def _planner_progress(name: str, say: Callable[[str], None]) -> Iterator[None]:
-    """Pass the planner's INFO records (the feasibility search, start by start) to ``say``
-    as progress lines of technique ``name``, and only there, while the block runs."""
-    planner = logging.getLogger("massage_opt.planner")
-
-    class Forward(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            say(f"[{name}] {record.getMessage()}")
-
-    handler, level, propagate = Forward(logging.INFO), planner.level, planner.propagate
-    planner.addHandler(handler)
-    planner.setLevel(logging.INFO)
-    planner.propagate = False
-    try:
-        yield
-    finally:
-        planner.removeHandler(handler)
-        planner.setLevel(level)
-        planner.propagate = propagate
 
 
 def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any

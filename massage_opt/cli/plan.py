@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import webbrowser
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
 from massage_opt.pipeline import prepare
+from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import TECHNIQUES, load_problem
 
 
@@ -80,8 +82,9 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot()
     scene = default_scene(robot)
     n = problem.timing.cycles if args.cycles is None else args.cycles
-    prepared = prepare(problem, robot, scene, solver=args.solver,
-                       accept_nearest=args.accept_nearest or None, cycles=n)  # fmt: skip
+    with search_progress(lambda line: print(f"  {line}", file=sys.stderr, flush=True)):
+        prepared = prepare(problem, robot, scene, solver=args.solver,
+                           accept_nearest=args.accept_nearest or None, cycles=n)  # fmt: skip
     result, info = prepared.plan, prepared.plan.info
     note = ""
     if info.accepted_nearest:

@@ -25,6 +25,7 @@ from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
 from massage_opt.pipeline import cycles_needed, prepare, session_of
 from massage_opt.planner import load_plan
+from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.sim.display import require_display
 from massage_opt.sim.run import simulate
@@ -80,8 +81,9 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
         return session_of(traj, robot, scene, cycles=cycles)
     problem = load_problem(source)  # a name or a .toml; raises on unknown names
     print(f"planning {problem.name} ...", file=sys.stderr, flush=True)
-    return prepare(problem, robot, scene, accept_nearest=accept_nearest or None,
-                   cycles=cycles).session  # fmt: skip
+    with search_progress(lambda line: print(f"  {line}", file=sys.stderr, flush=True)):
+        return prepare(problem, robot, scene, accept_nearest=accept_nearest or None,
+                       cycles=cycles).session  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,10 +6,11 @@ read as infeasibility."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,6 +89,29 @@ def _best_of_starts(ocp: Any, period: float, amplitude: float, key: Callable[[An
     return best, statuses, converged
 
 
+@contextlib.contextmanager
+def search_progress(say: Callable[[str], None]) -> Iterator[None]:
+    """While the block runs, pass the planner's INFO records (the feasibility search, start
+    by start: the minutes of an infeasible request) to ``say`` as progress lines, and only
+    there."""
+    planner = logging.getLogger("massage_opt.planner")
+
+    class Forward(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            say(record.getMessage())
+
+    handler, level, propagate = Forward(logging.INFO), planner.level, planner.propagate
+    planner.addHandler(handler)
+    planner.setLevel(logging.INFO)
+    planner.propagate = False
+    try:
+        yield
+    finally:
+        planner.removeHandler(handler)
+        planner.setLevel(level)
+        planner.propagate = propagate
+
+
 def find_achievable(
     problem: Problem,
     robot: Any,
@@ -160,4 +184,4 @@ def find_achievable(
 
 
 
-__all__ = ["NEAREST_MARGIN", "START_YAWS", "Achievable", "find_achievable"]
+__all__ = ["NEAREST_MARGIN", "START_YAWS", "Achievable", "find_achievable", "search_progress"]
