@@ -89,6 +89,9 @@ log = logging.getLogger(__name__)
 
 DEFAULT_OUT = "reproduce_out"
 PAGE = "index.html"  # the run's results as one web page
+#: ``report.json``'s version (docs/report_schema.md): 2 added the page, the replays and the
+#: joints figures to ``files``.
+REPORT_VERSION = 2
 QUICK_TIME = 6.0  # [s] of technique per run with quick=True
 QUICK_CYCLES = 2
 MANIFEST = ".massage_opt_reproduce"  # the files reproduce wrote into its folder (JSON)
@@ -500,7 +503,7 @@ def _run(
             entry["safety_events"] = events
     report = {
         "format": "massage_opt.reproduce",
-        "version": 1,
+        "version": REPORT_VERSION,
         "synthetic": True,
         "note": "simulated (PyBullet) robot runs compared with the seed paper's Tables I-II",
         "quick": bool(quick),

@@ -348,10 +348,18 @@ def test_beat_feasibility_agrees_across_knot_counts(robot, scene):
     best of several cold starts, not a bisection of solver outcomes: they agree within 1 %
     whatever the discretization, and every start's solution is a checked motion."""
     from massage_opt.planner import find_achievable
+    from massage_opt.planner.feasibility import START_YAWS, search_progress
 
     results = {}
     for knots in (20, 30, 60):
-        achievable, found = find_achievable(load_problem("beat"), robot, scene, knots=knots)
+        lines: list[str] = []  # the search says where it is, start by start (CLI progress)
+        with search_progress(lines.append):
+            achievable, found = find_achievable(load_problem("beat"), robot, scene, knots=knots)
+        n = len(START_YAWS)
+        assert [line.split(":")[1].strip() for line in lines[: 2 * n]] == (
+            [f"min-period OCP, start {i}/{n}" for i in range(1, n + 1)]
+            + [f"max-amplitude OCP, start {i}/{n}" for i in range(1, n + 1)]
+        )
         assert achievable.knots == knots
         assert achievable.converged["frequency"] >= 2  # more than one start found it
         fastest, biggest = found["frequency"], found["amplitude"]

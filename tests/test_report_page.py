@@ -74,3 +74,20 @@ def test_the_cli_replays_a_saved_run_log(tiny, tmp_path, capsys):
     assert main(["replay", str(tmp_path / "not_a_log.csv")]) == 2
     assert "error" in capsys.readouterr().err
     assert np.all(np.isfinite(result.logs["press"].true_force))
+
+
+def test_every_key_of_the_report_is_in_its_schema(tiny):
+    """docs/report_schema.md names each key a run writes (top level, per technique, per
+    plan) and the report says the schema's version."""
+    from pathlib import Path
+
+    from massage_opt.reproduce import REPORT_VERSION
+
+    _, folder, _ = tiny
+    schema = (Path(__file__).resolve().parent.parent / "docs" / "report_schema.md").read_text()
+    report = read_report(folder / "report.json")
+    assert report["version"] == REPORT_VERSION and f"`{REPORT_VERSION}`" in schema
+    entry = report["techniques"]["press"]
+    keys = [*report, *entry, *entry["tracking"]["plate"], *report["plans"]["press"]]
+    missing = sorted({k for k in keys if f"`{k}" not in schema})
+    assert missing == [], missing
