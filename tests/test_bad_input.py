@@ -456,6 +456,12 @@ BAD_CLI = [
     ("simulate", ["simulate", "press", "--tissue", "gel"]),
     ("reproduce", ["reproduce", "--tissue", "gel"]),
     ("reproduce", ["reproduce", "--jobs", "0"]),
+    ("simulate", ["simulate", "press", "--duration", "-1"]),
+    ("simulate", ["simulate", "press", "--cycles", "0", "--json"]),
+    ("replay", ["replay", "/nonexistent/run.csv"]),
+    ("replay", ["replay", "run.csv", "--out", "r.png"]),
+    ("replay", ["replay", "run.csv", "--fps", "0"]),
+    ("plan", ["plan", "press", "--out", "p.json", "--plot", "p.xyz"]),
 ]
 
 

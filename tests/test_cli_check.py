@@ -76,6 +76,34 @@ def test_malformed_file_exits_2(files, tmp_path, capsys):
     assert main(["check", str(tmp_path / "nope.csv"), "--limits", str(limits_file)]) == 2
 
 
+def test_a_single_sample_or_a_huge_value_is_refused_or_flagged_cleanly(files, tmp_path, capsys):
+    """One row has no rate to check: an error, not OK. Values at the float range's edge are
+    violations, printed without numpy's overflow warnings."""
+    import warnings
+
+    traj, _, limits_file = files
+    one = traj.to_csv(tmp_path / "one.csv")
+    lines = one.read_text().splitlines()
+    header = [line for line in lines if line.startswith("#")]
+    rows = [line for line in lines if not line.startswith("#")]
+    one.write_text("\n".join(header + rows[:2]) + "\n")  # the column names and one sample
+    assert main(["check", str(one), "--limits", str(limits_file)]) == 2
+    assert "2 samples or more" in capsys.readouterr().err
+    huge = traj.to_csv(tmp_path / "huge.csv")
+    text = huge.read_text().splitlines()
+    first = next(i for i, line in enumerate(text) if not line.startswith("#")) + 1
+    for k, value in ((first + 3, "1e308"), (first + 4, "-1e308")):
+        cells = text[k].split(",")
+        cells[1] = value
+        text[k] = ",".join(cells)
+    huge.write_text("\n".join(text) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow warning fails the test
+        assert main(["check", str(huge), "--limits", str(limits_file)]) == 1
+    out = capsys.readouterr().out
+    assert "position" in out and "1e+308" in out
+
+
 def test_default_arm_limits_apply(tmp_path, capsys):
     from massage_opt.model.robot import load_robot
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import webbrowser
 from pathlib import Path
@@ -42,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
     first = args.logs[0]
     out = args.out or first.with_name(first.stem.removesuffix("_run") + "_replay.html")
     check_output(out, suffixes={".html"})
+    if not (math.isfinite(args.fps) and args.fps > 0):  # before reading the logs
+        raise InvalidInput("--fps", args.fps, "frames per second > 0")
     logs = {}
     for path in args.logs:
         log = load_run_log(path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from tqdm import tqdm
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.evaluate import evaluate_run
 from massage_opt.cli import add_command
-from massage_opt.errors import FileFormatError
+from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
 from massage_opt.pipeline import cycles_needed, prepare, session_of
@@ -96,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
         require_display("drop --gui, or run under a display (e.g. xvfb-run massage-opt ...)")
     if args.cycles is not None:
         cycles_needed(1.0, args.cycles)  # a bad count fails before any planning
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InvalidInput("--duration", args.duration, "a simulated time > 0 s")
     robot = load_robot()
     scene = default_scene(robot)
     source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)

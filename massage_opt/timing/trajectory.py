@@ -279,7 +279,13 @@ class Trajectory:
 
         Returns:
             A :class:`TrajectoryCheck`.
+
+        Raises:
+            InvalidInput: Fewer than two samples (no rate can be checked), or bad limits.
         """
+        if self.n_samples < 2:
+            raise InvalidInput("trajectory", f"{self.n_samples} sample(s)",
+                               "2 samples or more: its rates need two")  # fmt: skip
         if not isinstance(limits, JointLimits):
             raise InvalidInput("limits", type(limits).__name__, "a JointLimits")
         if limits.n != self.n_joints:
@@ -299,7 +305,8 @@ class Trajectory:
                 ks, js = np.nonzero(mask)
                 found.append((quantity, ks, js, values[ks, js], lim[ks, js]))
 
-        with np.errstate(invalid="ignore"):
+        # a value near the float range (1e308) overflows a difference: ±inf, a violation
+        with np.errstate(invalid="ignore", over="ignore"):
             for name in ("q", "dq", "ddq"):
                 arr = getattr(self, name)
                 add("nan", ~np.isfinite(arr), arr, np.zeros_like(arr))
