@@ -237,7 +237,10 @@ def test_quick_rerun_without_plots(tmp_path, capsys):
     # exactly the files of this run, the user's file left alone, nothing half-written
     on_disk = {p.name for p in out.iterdir()}
     assert on_disk == set(files.values()) | {"notes.txt"}
-    assert set(files.values()) == {"vibrate_run.csv", "table.txt", "report.json", MANIFEST}
+    # the page stays (its tables), without figures or replays
+    assert set(files.values()) == {"vibrate_run.csv", "table.txt", "report.json", "index.html",
+                                   MANIFEST}  # fmt: skip
+    assert "No figures in this run" in (out / "index.html").read_text()
     assert sorted(_manifest(out)) == sorted(set(files.values()) - {MANIFEST})
     assert (out / "notes.txt").read_text() == "a user's file"
     prov = report["provenance"]

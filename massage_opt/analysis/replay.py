@@ -115,7 +115,7 @@ def replay_run(
         InvalidInput: No log, an empty log, or ``fps`` not positive.
         OutputError: ``out`` cannot be written or does not end in ``.html``.
     """
-    runs = {"arm": logs} if isinstance(logs, RunLog) else dict(logs)
+    runs = {str(logs.meta.get("arm") or "arm"): logs} if isinstance(logs, RunLog) else dict(logs)
     if not runs:
         raise InvalidInput("logs", logs, "a run log, or one per arm")
     check_output(out, suffixes={".html"})
