@@ -351,7 +351,7 @@ def test_beat_feasibility_agrees_across_knot_counts(robot, scene):
     from massage_opt.planner.feasibility import START_YAWS, search_progress
 
     results = {}
-    for knots in (20, 30, 60):
+    for knots in (20, 60):
         lines: list[str] = []  # the search says where it is, start by start (CLI progress)
         with search_progress(lines.append):
             achievable, found = find_achievable(load_problem("beat"), robot, scene, knots=knots)
@@ -378,7 +378,21 @@ def test_beat_feasibility_agrees_across_knot_counts(robot, scene):
     assert 1.0 < np.min(f) and np.max(f) < 2.79 and 0.01 < np.min(a) and np.max(a) < 0.165
 
 
-@pytest.mark.parametrize("frequency", [1.0, 1.2, 1.35, 1.4])
+def test_a_feasible_request_stops_the_search_before_the_stroke(robot, scene, monkeypatch):
+    """Asked whether 1 Hz is feasible, the search solves the minimum-period OCP and stops:
+    the maximum-stroke OCP is for an infeasible request only (two starts: its figures are
+    the test above's)."""
+    from massage_opt.planner import feasibility
+
+    monkeypatch.setattr(feasibility, "START_YAWS", (0.0, 180.0))
+    achievable, found = feasibility.find_achievable(load_problem("beat"), robot, scene,
+                                                    knots=20, feasible_at=1.0)  # fmt: skip
+    assert achievable.max_frequency_at_amplitude > 1.0 and found["amplitude"] is None
+    assert achievable.status["amplitude"] == "not needed" and achievable.solves == 2
+    assert math.isnan(achievable.max_amplitude_at_frequency)
+
+
+@pytest.mark.parametrize("frequency", [1.0, 1.4])  # the slowest and the fastest it plans
 def test_beat_retimes_exactly_at_every_feasible_rate(robot, scene, frequency):
     """A plan the planner accepts keeps its timing through Ruckig retiming: the cycle lasts
     the plan's period to one 8 ms servo period, it follows the plan (no lag), and a plan

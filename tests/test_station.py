@@ -126,6 +126,8 @@ def test_two_arm_beat_plan_keeps_its_distances_at_every_sample(station, station_
         assert np.all(getattr(check, kind) >= 0.03), kind
     assert station_beat.plan.pair is not None and station_beat.plan.pair.template_met
     for p in station_beat.plan.plans.values():
+        if "feasibility" in p.meta:  # a fit that missed: feasible by the minimum period alone
+            assert p.meta["feasibility"]["status"]["amplitude"] == "not needed"
         assert p.max_violation < 1e-6
         assert p.amplitude == pytest.approx(0.165)
     assert station_beat.rate == pytest.approx(2.79, rel=0.01)

@@ -123,6 +123,7 @@ def find_achievable(
     amplitude: float | None = None,
     tool_speed: float | None = None,
     near_distance: float = 0.05,
+    feasible_at: float | None = None,
 ) -> tuple[Achievable, dict[str, Any]]:
     """The fastest feasible cycle at the requested amplitude and the largest feasible
     amplitude at the requested period, each the optimum of one OCP: the technique's
@@ -138,6 +139,10 @@ def find_achievable(
         amplitude: Requested amplitude [m] (default: the problem's).
         tool_speed, near_distance: The tool-speed bound near the skin, as for
             :func:`~massage_opt.ocp.build_ocp` (None: none).
+        feasible_at: A period [s]: if the minimum period is no longer, the request at it
+            is feasible and the maximum-stroke OCP is not solved (its figures are NaN and
+            ``None``, its status ``"not needed"``): half the search, for a planner that
+            only asks whether a request is feasible.
 
     Returns:
         (Achievable, {"frequency": minimum-period solution, "amplitude": maximum-stroke
@@ -161,12 +166,14 @@ def find_achievable(
                             f"the minimum-period OCP (N={fast.knots}) converged from none of "
                             f"{len(START_YAWS)} starts; try more knots or max_iter")  # fmt: skip
     sol_a, status_a, conv_a = None, ["no stroke"], 0
-    if A_req > 0 and get_technique(problem.technique).stroke:
+    if feasible_at is not None and sol_f.period <= feasible_at:
+        status_a = ["not needed"]
+    elif A_req > 0 and get_technique(problem.technique).stroke:
         big = build_ocp(problem, robot, scene, profile, objective="max_amplitude", **kw)
         sol_a, status_a, conv_a = _best_of_starts(
             big, T_req, STROKE_START * A_req, key=lambda s: -s.amplitude
         )
-    n_a = len(START_YAWS) if status_a != ["no stroke"] else 0
+    n_a = len(START_YAWS) if status_a[0] not in ("no stroke", "not needed") else 0
     best_status = {"frequency": sol_f.status, "amplitude": sol_a.status if sol_a else status_a[0]}
     result = Achievable(
         max_frequency_at_amplitude=1.0 / sol_f.period,

@@ -293,8 +293,10 @@ def plan(
         # the feasibility OCPs decide; a solve that missed the template proves nothing
         logger.info("%s: the fit missed the template at %.3g Hz; the feasibility OCPs "
                     "decide", problem.technique, 1.0 / ocp.period)  # fmt: skip
+        # the stroke OCP only if the request is infeasible: it is for the error and the
+        # nearest motion
         achievable, found = find_achievable(problem, robot, scene, profile, knots=ocp.knots,
-                                            **speed)  # fmt: skip
+                                            feasible_at=ocp.period, **speed)  # fmt: skip
         meta["achievable"] = achievable.as_dict()
         meta["feasibility"] = jsonable(asdict(achievable))
         fastest = found["frequency"]
