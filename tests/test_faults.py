@@ -225,3 +225,31 @@ def test_watchdog_judges_the_region_under_the_tool(setup):
     assert out["first_event"] == "desired_force" and out["periods_to_stop"] == 0
     assert out["event_values"]["region"] == "hip"
     assert out["event_values"]["limit"] == pytest.approx(limits.plan_force("hip", tool))
+
+
+def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
+    """``simulate --fault KIND:key=value,...`` injects the same fault as the API above, and
+    ``--json`` reports the first event and its time; a bad spec or scale is refused before
+    anything runs."""
+    import json
+
+    from massage_opt.cli import main
+    from massage_opt.sim.faults import parse_fault
+
+    assert parse_fault("desired_force_spike:at=1.8,duration=0.1,force=250") == DesiredForceSpike(
+        PRESS_FAULT_AT, duration=0.1, force=250.0
+    )
+    traj = setup[3]["press"].to_csv(tmp_path / "press.csv")
+    spec = f"desired_force_spike:at={PRESS_FAULT_AT},duration=0.1,force=250"
+    argv = ["simulate", str(traj), "--duration", str(PRESS_RUN), "--out",
+            str(tmp_path / "run.csv"), "--json", "--fault", spec]  # fmt: skip
+    assert main(argv) == 1  # the watchdog tripped
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["first_event"]["cause"] == "desired_force"
+    assert summary["first_event"]["t"] == pytest.approx(PRESS_FAULT_AT, abs=PERIOD)
+    assert summary["faults"] == [spec] and summary["units"]["peak_true_force"] == "N"
+    for bad in (["--fault", "tickle:at=1"], ["--fault", "stiffness_step:factor"],
+                ["--tissue-scale", "0"]):  # fmt: skip
+        assert main(["simulate", str(traj), "--out", str(tmp_path / "x.csv"), *bad]) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.csv").exists()

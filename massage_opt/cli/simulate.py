@@ -29,6 +29,7 @@ from massage_opt.planner import load_plan
 from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.sim.display import require_display
+from massage_opt.sim.faults import FAULTS, make_fault, parse_fault
 from massage_opt.sim.run import simulate
 from massage_opt.sim.world import TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES
@@ -47,6 +48,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--tissue", choices=TISSUE_MODELS, default="patches",
         help="tissue model: the PyBullet patch layer (default) or the analytic skin (faster)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--fault", action="append", default=[], metavar="KIND:key=value,...",
+        help=f"inject a fault (repeatable), e.g. stiffness_step:at=3,factor=3; kinds: "
+        f"{', '.join(FAULTS)}; at= is the onset [s]",
+    )  # fmt: skip
+    parser.add_argument(
+        "--tissue-scale", type=float, default=None, metavar="X",
+        help="every region's tissue stiffness times X from the start, unknown to the "
+        "controller (a patient it was not tuned for)",
     )  # fmt: skip
     parser.add_argument(
         "--accept-nearest", action="store_true",
@@ -99,6 +110,9 @@ def run(args: argparse.Namespace) -> int:
         cycles_needed(1.0, args.cycles)  # a bad count fails before any planning
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InvalidInput("--duration", args.duration, "a simulated time > 0 s")
+    faults = [parse_fault(spec) for spec in args.fault]  # a bad spec fails before planning
+    if args.tissue_scale is not None:
+        faults.insert(0, make_fault("stiffness_step", 0.0, factor=args.tissue_scale))
     robot = load_robot()
     scene = default_scene(robot)
     source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
@@ -111,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
 
         log = simulate(
             source, robot, scene, duration=args.duration, progress=progress, gui=args.gui,
-            watchdog=not args.no_watchdog, tissue=args.tissue,
+            watchdog=not args.no_watchdog, tissue=args.tissue, faults=faults,
         )  # fmt: skip
     technique = log.technique or "run"
     out = Path(args.out or f"{technique}_run.csv")
@@ -127,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
         "run_log": str(out), "technique": log.technique, "tissue": args.tissue,
         "simulated_time": log.meta.get("simulated_time"),
         "real_time_factor": log.meta.get("real_time_factor"),
-        "watchdog": not args.no_watchdog, "safety_events": safety,
+        "watchdog": not args.no_watchdog, "faults": args.fault,
+        "tissue_scale": args.tissue_scale, "safety_events": safety,
         "first_event": safety[0] if safety else None,
         "peak_true_force": float(np.max(log.true_force)) if len(log.t) else None,
         "expert": result.expert.to_dict() if result is not None else None,

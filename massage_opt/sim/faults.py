@@ -289,6 +289,41 @@ def make_fault(name: str, at: float, **params: Any) -> Fault:
         raise InvalidInput(f"{name} parameters", sorted(params), str(exc)) from None
 
 
+def parse_fault(spec: str) -> Fault:
+    """A fault from its command-line spelling ``KIND:key=value,...``, e.g.
+    ``stiffness_step:at=3,factor=3,region=lumbar`` or ``body_shift:at=5,offset=0/0/0.04``:
+    ``at`` [s] is the onset (default 0), a vector's components are separated by ``/``,
+    ``none`` is None, a number is a float, anything else a string.
+
+    Raises:
+        UnknownName: ``KIND`` is not one of :data:`FAULTS`.
+        InvalidInput: A malformed ``key=value`` or a parameter the fault does not have.
+    """
+    example = "KIND:key=value,... e.g. stiffness_step:at=3,factor=3"
+    kind, _, rest = str(spec).partition(":")
+    params: dict[str, Any] = {}
+    for item in (i.strip() for i in rest.split(",") if i.strip()):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip() or not value.strip():
+            raise InvalidInput("fault", spec, example)
+        params[key.strip()] = _spec_value(value.strip())
+    at = params.pop("at", 0.0)
+    if not isinstance(at, float):
+        raise InvalidInput("fault at", at, "an onset time [s], e.g. at=3")
+    return make_fault(kind.strip(), at, **params)
+
+
+def _spec_value(text: str) -> Any:
+    if text.lower() == "none":
+        return None
+    parts = text.split("/")
+    try:
+        numbers = [float(p) for p in parts]
+    except ValueError:
+        return text
+    return numbers[0] if len(numbers) == 1 else tuple(numbers)
+
+
 __all__ = [
     "FAULTS",
     "BodyShift",
@@ -301,4 +336,5 @@ __all__ = [
     "SensorNoise",
     "StiffnessStep",
     "make_fault",
+    "parse_fault",
 ]
