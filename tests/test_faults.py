@@ -253,3 +253,48 @@ def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
         assert main(["simulate", str(traj), "--out", str(tmp_path / "x.csv"), *bad]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "x.csv").exists()
+
+
+class _OneSensor:
+    """What a sensor fault touches of the world: its wrist sensor (noise-free here)."""
+
+    def __init__(self):
+        from massage_opt.sim.sensors import WristSensor
+
+        self.wrist = WristSensor(noise=0.0, resolution=0.0)
+        self.wrist.update(0.0, np.zeros(3), np.eye(3))
+        self.wrist.calibrate()
+
+    def read(self, t, force=(0.0, 0.0, 30.0)):
+        return self.wrist.update(t, np.asarray(force, float), np.eye(3))
+
+
+@pytest.mark.parametrize(("spec", "expected"), [
+    ("sensor_bias:at=0.1,offset=0/0/-20", [0.0, 0.0, 10.0]),  # under-reads by 20 N
+    ("sensor_sign_flip:at=0.1", [0.0, 0.0, -30.0]),  # a press reads as a pull
+    ("sensor_stuck:at=0.1,value=0/0/5", [0.0, 0.0, 5.0]),  # stuck whatever the force
+])  # fmt: skip
+def test_the_new_sensor_faults_corrupt_the_wrist_reading_and_end(spec, expected):
+    from massage_opt.sim.faults import parse_fault
+
+    world, fault = _OneSensor(), parse_fault(spec + ",duration=0.2")
+    for t in np.arange(0.01, 0.5, 0.01):  # the FT 300-S's 100 Hz
+        fault.apply(world, t)
+        sample = world.read(t)
+        want = expected if fault.active(t) else [0.0, 0.0, 30.0]
+        np.testing.assert_allclose(sample.force, want, atol=1e-9, err_msg=f"t = {t:.2f}")
+        assert sample.stamp == pytest.approx(t)  # fresh stamps: only the value is wrong
+
+
+def test_intermittent_dropouts_hold_the_last_sample_part_of_each_period():
+    from massage_opt.sim.faults import SensorIntermittent
+
+    world, fault = _OneSensor(), SensorIntermittent(0.1, period=0.1, fraction=0.5)
+    fresh = []
+    for t in np.arange(0.01, 0.6, 0.01):
+        fault.apply(world, t)
+        fresh.append(world.read(t, (0.0, 0.0, t)).stamp == pytest.approx(t))
+    gaps = np.asarray(fresh[9:])  # from the onset at 0.1 s: 5 periods dropped, 5 delivered
+    assert 0.4 < 1.0 - gaps.mean() < 0.6 and gaps.any() and not gaps.all()
+    with pytest.raises(Exception, match=r"\(0, 1\)"):
+        SensorIntermittent(0.0, fraction=1.5)

@@ -223,6 +223,107 @@ class FrozenSensor(Fault):
         _sensor(world, self.sensor).freeze(False)
 
 
+def _wrist(world: Any, sensor: str) -> Any:
+    if sensor != "wrist":
+        raise InvalidInput("sensor", sensor, "'wrist' (the plate has no such fault)")
+    return world.wrist
+
+
+@dataclass
+class SensorBias(Fault):
+    """The wrist reading jumps by ``offset`` and stays off (a drifting or knocked sensor):
+    ``offset = 0/0/-20`` under-reads a downward press by 20 N.
+
+    Attributes:
+        offset: Added to the reading (3,) [N], world axes (+z: the body pushing the hand up).
+    """
+
+    offset: Any = (0.0, 0.0, -20.0)
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_bias"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.offset = finite_array("offset", self.offset, shape=(3,))
+
+    def on(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).offset = self.offset.copy()
+
+    def off(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).offset = np.zeros(3)
+
+
+@dataclass
+class SensorSignFlip(Fault):
+    """The wrist reading's sign flips (a mis-set driver axis): a press reads as a pull."""
+
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_sign_flip"
+
+    def on(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).gain = -1.0
+
+    def off(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).gain = 1.0
+
+
+@dataclass
+class SensorStuck(Fault):
+    """The wrist reading sticks at ``value`` while its stamps keep coming (a driver that
+    repeats a stale or default frame).
+
+    Attributes:
+        value: The reading (3,) [N], world axes.
+    """
+
+    value: Any = (0.0, 0.0, 0.0)
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_stuck"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.value = finite_array("value", self.value, shape=(3,))
+
+    def on(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).stuck = self.value.copy()
+
+    def off(self, world: Any, t: float) -> None:
+        _wrist(world, self.sensor).stuck = None
+
+
+@dataclass
+class SensorIntermittent(Fault):
+    """The sensor drops out for ``fraction`` of every ``period`` (a loose connector): each
+    gap holds the last sample.
+
+    Attributes:
+        period: Repeat period of the dropouts [s].
+        fraction: Share of each period without samples [-], in (0, 1).
+        sensor: ``"wrist"`` or ``"plate"``.
+    """
+
+    period: float = 0.1
+    fraction: float = 0.5
+    sensor: str = "wrist"
+    name: ClassVar[str] = "sensor_intermittent"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.period = positive("period", self.period)
+        if not 0.0 < float(self.fraction) < 1.0:
+            raise InvalidInput("fraction", self.fraction, "a share in (0, 1)")
+
+    def on(self, world: Any, t: float) -> None:
+        self.during(world, t)
+
+    def during(self, world: Any, t: float) -> None:
+        phase = ((t - self.at) / self.period) % 1.0
+        _sensor(world, self.sensor).dropout(phase < self.fraction)
+
+    def off(self, world: Any, t: float) -> None:
+        _sensor(world, self.sensor).dropout(False)
+
+
 class ReferenceFault(Fault):
     """A fault of the reference the controller is given (a corrupted plan or parameter),
     not of the world: the loop asks it for the desired force each period."""
@@ -270,8 +371,12 @@ FAULTS: dict[str, type[Fault]] = {
         ContactLost,
         DesiredForceSpike,
         FrozenSensor,
+        SensorBias,
         SensorDropout,
+        SensorIntermittent,
         SensorNoise,
+        SensorSignFlip,
+        SensorStuck,
         StiffnessStep,
     )
 }
@@ -332,8 +437,12 @@ __all__ = [
     "Fault",
     "FrozenSensor",
     "ReferenceFault",
+    "SensorBias",
     "SensorDropout",
+    "SensorIntermittent",
     "SensorNoise",
+    "SensorSignFlip",
+    "SensorStuck",
     "StiffnessStep",
     "make_fault",
     "parse_fault",

@@ -69,6 +69,10 @@ class WristSensor:
         self.range = positive("range_", range_)
         self.resolution = positive("resolution", resolution, allow_zero=True)
         self.noise_scale = 1.0
+        # a corrupted reading (faults): gain x (force - bias) + offset [N, world], or stuck
+        self.gain = 1.0
+        self.offset = np.zeros(3)
+        self.stuck: np.ndarray | None = None
         self._rng = np.random.default_rng(seed)
         self._dropout = False
         self._frozen = False
@@ -134,6 +138,10 @@ class WristSensor:
             force = np.zeros(3)
         else:
             force = world - self._bias
+        if self.stuck is not None:
+            force = self.stuck.copy()
+        elif self.gain != 1.0 or self.offset.any():
+            force = self.gain * force + self.offset
         self._sample = ForceSample(force, t, saturated)
         return self._sample
 
