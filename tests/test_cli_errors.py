@@ -242,7 +242,8 @@ def test_other_os_error_is_one_line(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_swallowed_interrupt_writes_nothing(sig, recording, tmp_path, monkeypatch, capsys):
+def test_swallowed_interrupt_writes_nothing(sig, recording, tmp_path, monkeypatch, capsys,
+                                            request):  # fmt: skip
     """CasADi catches the handler's exception inside IPOPT; the run must still end 128 + sig
     and commit no file."""
     monkeypatch.setattr(_interrupt, "GRACE", 60.0)  # the deadline must not end pytest
@@ -256,6 +257,11 @@ def test_swallowed_interrupt_writes_nothing(sig, recording, tmp_path, monkeypatc
         return rec
 
     monkeypatch.setattr("massage_opt.cli.analyze.load_recording", swallowing_load)
+    if signal.getsignal(sig) is signal.SIG_IGN:
+        # a background job of a non-interactive shell starts with SIGINT ignored, and main()
+        # rightly leaves an ignored signal alone: give it the handler an interactive run has
+        ignored = signal.signal(sig, signal.default_int_handler)
+        request.addfinalizer(lambda: signal.signal(sig, ignored))
     previous = signal.getsignal(sig)
     out = tmp_path / "press.png"
     assert main(["analyze", str(recording), "--plot", str(out)]) == 128 + sig

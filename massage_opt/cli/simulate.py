@@ -116,11 +116,12 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot()
     scene = default_scene(robot)
     source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
-    with tqdm(total=None, unit="s", desc="simulated", file=sys.stderr, leave=False,
-              bar_format="{desc} {n:.1f} / {total:.1f} s [{elapsed}]") as bar:  # fmt: skip
+    end = source.duration if args.duration is None else min(args.duration, source.duration)
+    with tqdm(total=end, desc="simulated", file=sys.stderr, leave=False,
+              bar_format="{desc} {n:.1f} / {total:.1f} s |{bar}| [{elapsed}<{remaining}]",
+              ) as bar:  # fmt: skip
 
-        def progress(t: float, end: float) -> None:
-            bar.total = end
+        def progress(t: float, t_end: float) -> None:
             bar.update(t - bar.n)
 
         log = simulate(
@@ -131,7 +132,12 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"{technique}_run.csv")
     log.to_csv(out)
     print(f"real-time factor {log.meta['real_time_factor']:.2f}; run log: {out}")
-    result = evaluate_run(log, technique) if technique in TECHNIQUES else None
+    result = None
+    if technique in TECHNIQUES:
+        try:
+            result = evaluate_run(log, technique)
+        except InvalidInput as exc:  # a run too short to compare: the run itself stands
+            print(f"note: no comparison with the expert: {exc}", file=sys.stderr)
     if result is not None:
         print(result.expert.table())
         for channel, err in result.tracking.items():
