@@ -170,6 +170,27 @@ def test_two_arm_beat_runs_with_the_combined_rate_at_the_plate(station_beat_run,
     assert combined.meta["safety_events"] == 0
 
 
+def test_the_two_arm_beat_replays_each_arm_at_its_base(station, station_beat, station_beat_run,
+                                                       tmp_path):  # fmt: skip
+    """What reproduce writes for the beat: each arm's log says where its arm stands, the
+    replay draws both, and the joints figure takes the arm's own scene."""
+    from massage_opt.analysis.plots import plot_joints
+    from massage_opt.analysis.replay import replay_run
+
+    for arm in station:
+        base = pin.XYZQUATToSE3(np.asarray(station_beat_run.logs[arm.name].meta["base"]))
+        assert base.isApprox(arm.base) and station_beat_run.logs[arm.name].meta["arm"] == arm.name
+    replay = replay_run(station_beat_run.logs, tmp_path / "beat.html")
+    assert replay.arms == ("left", "right") and replay.frames > 25 and replay.peak_force > 30.0
+    text = (tmp_path / "beat.html").read_text()
+    assert "MeshCat.Viewer" in text and "Simulated beat (left, right)" in text
+    left = station.arm("left")
+    figure = plot_joints(station_beat.plan.plans["left"], left.robot, left.scene,
+                         tmp_path / "joints.png")  # fmt: skip
+    assert (tmp_path / "joints.png").stat().st_size > 10_000
+    assert "at most" in figure.axes[1].get_title()  # each panel names its worst fraction
+
+
 def test_one_arms_stop_stops_both(station, station_beat):
     """A stiffness step trips the left arm's watchdog (or the pair's total): both arms end
     in their protective stop."""
