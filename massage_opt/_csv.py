@@ -27,6 +27,7 @@ module returns.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import os
@@ -160,7 +161,12 @@ def check_format(
 
 @dataclass
 class Table:
-    """A file of this dialect, parsed: header, column names and the data rows as text.
+    """A file of this dialect, parsed: header, column names and the data lines as text.
+
+    The data lines are kept as they are (about 60 bytes a line over their text) and split
+    into cells only when asked (:attr:`rows`); :meth:`floats` reads numbers with NumPy's C
+    reader: a 2-million-row recording takes some 150 MB, not the 1.2 GB of a list of cells
+    per row.
 
     Attributes:
         path: The file (for error messages).
@@ -168,8 +174,7 @@ class Table:
         header_lines: Line number (1-based) of each header key.
         columns: Column names of the column header row.
         columns_line: Line number of the column header row.
-        rows: Data rows, each a list of cells (text).
-        lines: Line number of each data row.
+        body: The data lines, as text.
     """
 
     path: Path
@@ -177,8 +182,17 @@ class Table:
     header_lines: dict[str, int]
     columns: list[str]
     columns_line: int
-    rows: list[list[str]] = field(default_factory=list)
-    lines: list[int] = field(default_factory=list)
+    body: list[str] = field(default_factory=list, repr=False)
+
+    @functools.cached_property
+    def rows(self) -> list[list[str]]:
+        """Data rows, each a list of cells (text)."""
+        return [_cells(line) for line in self.body]
+
+    @property
+    def lines(self) -> range:
+        """Line number (1-based) of each data row."""
+        return range(self.columns_line + 1, self.columns_line + 1 + len(self.body))
 
     def error(self, problem: str, key: str | None = None) -> FileFormatError:
         """A :class:`FileFormatError` of this file, prefixed with the line of header ``key``."""
@@ -214,11 +228,10 @@ class Table:
     def check_widths(self) -> None:
         """Every data row has one cell per column (``line N: k fields, expected W``)."""
         width = len(self.columns)
-        for row, line in zip(self.rows, self.lines, strict=True):
-            if len(row) != width:
-                raise FileFormatError(
-                    self.path, f"line {line}: {len(row)} fields, expected {width}"
-                )
+        for text, line in zip(self.body, self.lines, strict=True):
+            n = text.count(",") + 1 if text and '"' not in text else len(_cells(text))
+            if n != width:
+                raise FileFormatError(self.path, f"line {line}: {n} fields, expected {width}")
 
     def floats(self, names: Sequence[str] | None = None) -> np.ndarray:
         """The named columns (default: all) as floats, shape (rows, len(names)); ``nan`` and
@@ -228,9 +241,21 @@ class Table:
             FileFormatError: A row of the wrong width, or ``line N, column 'c': 'x' is not a
                 number``.
         """
-        self.check_widths()
         names = list(self.columns) if names is None else list(names)
         idx = [self.index(n) for n in names]
+        width = len(self.columns)
+        if not self.body:
+            return np.empty((0, len(idx)))
+        # the dialect's cells hold no commas or quotes: a line's commas count its cells
+        if all(line.count(",") == width - 1 and '"' not in line for line in self.body):
+            try:
+                values = np.loadtxt(self.body, delimiter=",", usecols=idx, dtype=float,
+                                    ndmin=2, comments=None)  # fmt: skip
+                if values.shape == (len(self.body), len(idx)):
+                    return values
+            except ValueError:
+                pass  # the cell by cell reading below names the first that is not a number
+        self.check_widths()
         cells = [[row[i] for i in idx] for row in self.rows]
         try:
             return np.array(cells, dtype=float).reshape(len(cells), len(idx))
@@ -250,7 +275,7 @@ class Table:
         """Column ``name`` as text (after the width check)."""
         self.check_widths()
         i = self.index(name)
-        return [row[i] for row in self.rows]
+        return [_cells(line)[i] for line in self.body]
 
 
 def parse_csv(
@@ -296,17 +321,21 @@ def parse_csv(
         i += 1
     if check_header is not None:
         check_header(table)
-    reader = csv.reader(lines[i:])
-    first = next(reader, None)
-    if first is None:
+    if i >= len(lines):
         raise FileFormatError(p, "no column header row")
-    table.columns, table.columns_line = first, i + 1
-    for row in reader:
-        table.rows.append(row)
-        table.lines.append(i + reader.line_num)
-    if len(table.rows) < min_rows:
-        raise FileFormatError(p, "no samples" if not table.rows else f"fewer than {min_rows} rows")
+    table.columns, table.columns_line = _cells(lines[i]), i + 1
+    table.body = lines[i + 1 :]
+    del lines  # the body is the list's tail: one copy of the text, not two
+    if len(table.body) < min_rows:
+        raise FileFormatError(p, "no samples" if not table.body else f"fewer than {min_rows} rows")
     return table
+
+
+def _cells(line: str) -> list[str]:
+    """The cells of one line (the csv module's reading, for a line with quotes)."""
+    if '"' not in line:
+        return line.split(",") if line else []
+    return next(csv.reader([line]), [])
 
 
 def read_csv(

@@ -26,7 +26,7 @@ def test_write_and_read(tmp_path):
     assert table.header == {"format": "massage_opt.demo", "version": 1, "meta": HEADER["meta"]}
     assert table.header_lines == {"format": 1, "version": 2, "meta": 3}
     assert table.columns == ["t", "f", "label"] and table.columns_line == 4
-    assert table.lines == [5, 6]
+    assert list(table.lines) == [5, 6]
     np.testing.assert_array_equal(table.floats(["f", "t"]), [[1.5, 0.0], [2.0, 0.5]])
     assert table.strings("label") == ["on", "off"]
     assert sniff_format(text) == "massage_opt.demo"
@@ -86,3 +86,26 @@ def test_format_csv_quotes_what_needs_it():
     text = format_csv({"format": "massage_opt.demo"}, ["a", "b"], [["1", "x,y"]])
     assert text.endswith('a,b\n1,"x,y"\n')
     assert parse_csv("q.csv", text).strings("b") == ["x,y"]
+
+
+def test_a_long_table_costs_little_more_than_its_text():
+    """Reading numbers does not hold a list of cells per row (once 480 bytes a row: a
+    2-million-row recording took 1.2 GB): the parse and the floats together allocate under
+    150 bytes a row over the text (measured: 94), by Python's own allocation count."""
+    import tracemalloc
+
+    n = 100_000
+    text = "# format: \"massage_opt.demo\"\n# version: 1\ntime_s,force_N\n" + "".join(
+        f"{k / 1000:.6f},{20 + np.sin(k / 100):.4f}\n" for k in range(n)
+    )
+    tracemalloc.start()
+    try:
+        table = parse_csv("long.csv", text)
+        values = table.floats(["time_s", "force_N"])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert values.shape == (n, 2) and values[-1, 0] == pytest.approx((n - 1) / 1000)
+    assert peak / n < 150, f"{peak / n:.0f} bytes a row"
+    assert table.strings("force_N")[:2] == ["20.0000", "20.0100"]
+    assert list(table.lines[:2]) == [4, 5]

@@ -207,7 +207,7 @@ def _load_formatted(path: Path, text: str) -> Recording:
     header = table.header
     names = [c.strip().strip('"').lower() for c in table.columns]
     time_col, force_col = _find_columns(path, names)
-    _check_rows(path, len(table.rows))
+    _check_rows(path, len(table.body))
     values = table.floats([table.columns[time_col], table.columns[force_col]])
     t = values[:, 0] * _TIME_COLUMNS[names[time_col]]
     f = values[:, 1]

@@ -599,7 +599,7 @@ def _parse_csv(p: Path, text: str) -> Trajectory:
     n = len(names)
     expected = _columns(names)
     table.expect_columns(expected, "t, q_<joint>..., dq_<joint>..., ddq_<joint>..., f_d, phase")
-    if not table.rows:
+    if not table.body:
         raise FileFormatError(p, "no samples")
     values = table.floats(expected[:-1])
     labels = table.strings("phase")
