@@ -188,7 +188,7 @@ def test_the_two_arm_beat_replays_each_arm_at_its_base(station, station_beat, st
     figure = plot_joints(station_beat.plan.plans["left"], left.robot, left.scene,
                          tmp_path / "joints.png")  # fmt: skip
     assert (tmp_path / "joints.png").stat().st_size > 10_000
-    assert "at most" in figure.axes[1].get_title()  # each panel names its worst fraction
+    assert "at most" in figure.axes[1].get_title(loc="left")  # each panel names its worst fraction
 
 
 def test_one_arms_stop_stops_both(station, station_beat):
