@@ -155,7 +155,6 @@ def _cells(report: Mapping[str, Any]) -> str:
         by_source = {
             s: {c["feature"]: c for c in whole.get(s, {}).get("cells", [])} for s in SOURCES
         }
-        features = [c["feature"] for c in tech.get("expert", {}).get("cells", [])]
         head = (
             "<tr><th>feature</th><th>unit</th><th>expert (Table I)</th>"
             "<th>paper robot (Table II)</th>"
@@ -163,8 +162,8 @@ def _cells(report: Mapping[str, Any]) -> str:
             + "<th>tolerance</th></tr>"
         )
         rows = []
-        for feature in features:
-            ref = tech["expert"]["cells"][features.index(feature)]
+        for ref in tech.get("expert", {}).get("cells", []):
+            feature = ref["feature"]
             row = [
                 f'<td class="name">{_e(feature)}</td><td>{_e(ref.get("unit", ""))}</td>',
                 f"<td>{_num(ref.get('reference'))}</td>",

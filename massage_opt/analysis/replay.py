@@ -29,6 +29,7 @@ import pinocchio as pin
 from massage_opt._io import check_output, write_text_atomic
 from massage_opt.errors import InvalidInput
 from massage_opt.model.body import Scene, default_scene, grid_quads
+from massage_opt.model.kinematics import frame_pose
 from massage_opt.model.robot import Robot, load_robot
 from massage_opt.ocp.solve import sample_solution
 from massage_opt.planner.plan import Plan
@@ -180,7 +181,7 @@ def replay_plan(
     t = np.concatenate([t + c * period for c in range(cycles)] + [[cycles * period]])
     q = np.concatenate([q] * cycles + [q[:1]])
     tool = np.array(
-        [(scene.robot_base * _pose(robot, qi, plan.tool_frame)).translation for qi in q]
+        [(scene.robot_base * frame_pose(robot, qi, plan.tool_frame)).translation for qi in q]
     )
     force = np.maximum(plan.f_d_at(np.mod(t, period)), 0.0)
     track = _Track("arm", robot, scene.robot_base, t, q, tool, force)
@@ -210,11 +211,6 @@ def _base_of(log: RunLog, scene: Scene) -> pin.SE3:
     if values.shape != (7,) or not np.all(np.isfinite(values)):
         raise InvalidInput("run log meta base", base, "x, y, z [m] and a quaternion x, y, z, w")
     return pin.XYZQUATToSE3(values)
-
-
-def _pose(robot: Robot, q: np.ndarray, frame: str) -> pin.SE3:
-    pin.framesForwardKinematics(robot.model, robot.data, q)
-    return robot.data.oMf[robot.model.getFrameId(frame)]
 
 
 def _frame_times(t: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
@@ -313,7 +309,8 @@ def _draw_room(vis: Any, mg: Any, scene: Scene, tracks: list[_Track]) -> None:
                 mg.Cylinder(z, PEDESTAL_RADIUS), mg.MeshLambertMaterial(color=_COLOURS["pedestal"])
             )
             # meshcat's cylinder stands along its y axis
-            node.set_transform(_translation([x, y, z / 2]) @ _rotate_y_to_z())
+            upright = _rotation_y_to(np.array([0.0, 0.0, 1.0]))
+            node.set_transform(_translation([x, y, z / 2]) @ upright)
 
 
 def _place_arrow(
@@ -347,10 +344,6 @@ def _translation(p: Any) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = p
     return m
-
-
-def _rotate_y_to_z() -> np.ndarray:
-    return _rotation_y_to(np.array([0.0, 0.0, 1.0]))
 
 
 def _rotation_y_to(d: np.ndarray) -> np.ndarray:

@@ -52,6 +52,11 @@ def add_command(subparsers: argparse._SubParsersAction, name: str) -> argparse.A
                                  parents=[_common()])  # fmt: skip
 
 
+def progress_line(line: str) -> None:
+    """A progress message: indented, on stderr (stdout keeps the result), at once."""
+    print(f"  {line}", file=sys.stderr, flush=True)
+
+
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser; only the subcommand ``argv`` names gets its arguments (its module is
     imported then), the others are listed with their help."""

@@ -53,8 +53,9 @@ def run(args: argparse.Namespace) -> int:
     print()
     print("frames at q_home, in the robot base frame:")
     print(f"{'frame':<16}{'position [m]':>26}   {'z axis (pressing direction)':>28}")
-    for frame in (*robot.tool_frames, robot.sensor_frame, robot.flange_frame):
-        pose = frame_pose(robot, robot.q_home, frame)
+    frames = (*robot.tool_frames, robot.sensor_frame, robot.flange_frame)
+    poses = {frame: frame_pose(robot, robot.q_home, frame) for frame in frames}
+    for frame, pose in poses.items():
         p = "  ".join(f"{v:+.4f}" for v in pose.translation)
         z = "  ".join(f"{v:+.3f}" for v in pose.rotation[:, 2])
         print(f"{frame:<16}{p:>26}   {z:>28}")
@@ -81,10 +82,8 @@ def run(args: argparse.Namespace) -> int:
                     "velocity": lim.velocity[i], "acceleration": lim.acceleration[i],
                     "jerk": lim.jerk[i], "q_home": robot.q_home[i]}
                    for i, name in enumerate(robot.joint_names)],
-        "frames_at_home": {frame: {"position": frame_pose(robot, robot.q_home, frame).translation,
-                                   "z_axis": frame_pose(robot, robot.q_home, frame).rotation[:, 2]}
-                           for frame in (*robot.tool_frames, robot.sensor_frame,
-                                         robot.flange_frame)},
+        "frames_at_home": {frame: {"position": pose.translation, "z_axis": pose.rotation[:, 2]}
+                           for frame, pose in poses.items()},
         "twin": dataclasses.asdict(check) if args.twin else None,
         "ik": {"position_error": result.position_error, "iterations": result.iterations,
                "time": float(np.median(times))},

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import webbrowser
 from pathlib import Path
 
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.plots import plot_joints, plot_suffixes
 from massage_opt.analysis.replay import replay_plan
-from massage_opt.cli import add_command
+from massage_opt.cli import add_command, progress_line
 from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
@@ -82,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot()
     scene = default_scene(robot)
     n = problem.timing.cycles if args.cycles is None else args.cycles
-    with search_progress(lambda line: print(f"  {line}", file=sys.stderr, flush=True)):
+    with search_progress(progress_line):
         prepared = prepare(problem, robot, scene, solver=args.solver,
                            accept_nearest=args.accept_nearest or None, cycles=n)  # fmt: skip
     result, info = prepared.plan, prepared.plan.info

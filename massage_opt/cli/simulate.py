@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.evaluate import evaluate_run
-from massage_opt.cli import add_command
+from massage_opt.cli import add_command, progress_line
 from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
@@ -93,7 +93,7 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
         return session_of(traj, robot, scene, cycles=cycles)
     problem = load_problem(source)  # a name or a .toml; raises on unknown names
     print(f"planning {problem.name} ...", file=sys.stderr, flush=True)
-    with search_progress(lambda line: print(f"  {line}", file=sys.stderr, flush=True)):
+    with search_progress(progress_line):
         return prepare(problem, robot, scene, accept_nearest=accept_nearest or None,
                        cycles=cycles).session  # fmt: skip
 
