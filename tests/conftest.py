@@ -13,7 +13,7 @@ from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
 from massage_opt.model.station import load_station
 from massage_opt.pipeline import Prepared, prepare, prepare_station, run_station
-from massage_opt.planner import Plan
+from massage_opt.planner import Plan, feasibility
 from massage_opt.problem import load_problem
 
 KNOTS = 30
@@ -77,9 +77,12 @@ def station(robot, scene):
 @pytest.fixture(scope="session")
 def station_beat(station):
     """The two-arm beat at the expert's combined 2.79 Hz (each arm half of it), planned at
-    :data:`KNOTS` and prepared with a few cycles."""
+    :data:`KNOTS` and prepared with a few cycles; each arm's feasibility from 2 of the 8
+    cold starts, for the suite's time (test_ocp checks the starts across knot counts)."""
     problem = load_problem("beat").with_solver(knots=KNOTS)
-    return prepare_station(problem, station, min_time=4.0, min_cycles=3)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(feasibility, "START_YAWS", (0.0, 180.0))
+        return prepare_station(problem, station, min_time=4.0, min_cycles=3)
 
 
 @pytest.fixture(scope="session")

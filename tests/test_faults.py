@@ -88,7 +88,7 @@ def outcome(setup, log, fault_at):
     out = {
         "periods_to_unload": unload,
         "peak_force": float(np.max(force[after])),
-        "peak_before": float(np.max(force[~after])),
+        "peak_before": float(np.max(force[~after], initial=0.0)),
         "margin": float(margins[k_min]),
         "first_event": safety[0]["cause"] if safety else None,
         "event_values": safety[0]["values"] if safety else None,
@@ -253,6 +253,33 @@ def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
         assert main(["simulate", str(traj), "--out", str(tmp_path / "x.csv"), *bad]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize(("spec", "cause", "max_periods", "min_margin"), [
+    # a press reads as a pull: judged on its direction, three 100 Hz samples later
+    (f"sensor_sign_flip:at={PRESS_FAULT_AT}", "force_direction", 5, 160.0),
+    # stuck at 10 N with fresh stamps: the arm would press on; the value is bit-identical
+    (f"sensor_stuck:at={PRESS_FAULT_AT},value=0/0/10", "sensor_frozen", 30, 150.0),
+    # reads 20 N low from the start: the approach's re-tare sees the zero moved, before
+    # the palm touches (the onset is the run's start, the periods count from there)
+    ("sensor_bias:at=0,offset=0/0/-20", "tare_shift", None, 190.0),
+])  # fmt: skip
+def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margin):
+    """The sensor faults that corrupt the value, not the stream, each from its
+    command-line spelling: the first event names what is wrong, soon after the onset."""
+    from massage_opt.sim.faults import parse_fault
+
+    fault = parse_fault(spec)
+    log, watchdog = run(setup, "press", [fault], PRESS_RUN)
+    out = outcome(setup, log, fault.at)
+    common_checks(log, out, min_margin=min_margin)
+    assert out["first_event"] == cause, out
+    if max_periods is not None:
+        assert 0 <= out["periods_to_stop"] <= max_periods, out
+    else:  # caught in the approach, before the planned first contact
+        first_contact = log.t[np.flatnonzero(log.f_d > 0)[0]]
+        assert watchdog.first_trip.t < first_contact, (watchdog.first_trip, first_contact)
+        assert out["peak_force"] < 20.0, out
 
 
 class _OneSensor:

@@ -319,6 +319,66 @@ def test_contact_lost_detected(limits, joints, after):
     assert k <= math.ceil(0.1 / PERIOD) + 2
 
 
+def _vector_run(watchdog, force_of_t, duration, normal, contact=True):
+    """Drive ``watchdog`` with a force *vector* and the surface normal; return the first
+    events and the time [s] of the check that raised them (or None, [])."""
+    q = np.zeros(N)
+    for k in range(int(round(duration / PERIOD))):
+        t = k * PERIOD
+        stamp = math.floor(t / SENSOR_PERIOD + 1e-9) * SENSOR_PERIOD
+        force = np.asarray(force_of_t(stamp), dtype=float)
+        events = watchdog.check(SafetyInput(t, force, stamp, q, q, contact, 30.0,
+                                            sensor_value=force, normal=normal))  # fmt: skip
+        if events:
+            return t, events
+    return None, []
+
+
+def test_a_force_against_the_normal_trips_within_three_sensor_samples(limits, joints):
+    """While in contact the body can only push the tool out along the normal (within the
+    friction cone): a reading that points into the body (a flipped sign) trips after three
+    new 100 Hz samples; a push's friction inside 60 degrees, a pull below 10 N (the
+    payload's inertia) or a reading off contact do not."""
+    normal = np.array([0.0, 0.6, 0.8])  # the skin tilts, so the check is not on z alone
+    onset = 1.0
+
+    def press(stamp):
+        return clean_press(stamp) * normal
+
+    def flipped(stamp):
+        return -press(stamp) if stamp >= onset else press(stamp)
+
+    t, events = _vector_run(make_watchdog(limits, joints), flipped, 2.0, normal)
+    assert events[0].cause == "force_direction" and events[0].values["cosine"] < -0.99
+    assert onset <= t <= onset + 3 * SENSOR_PERIOD + PERIOD
+    tangent = np.array([1.0, 0.0, 0.0])
+    friction = lambda s: press(s) + 0.5 * clean_press(s) * tangent  # noqa: E731  mu = 0.5
+    assert _vector_run(make_watchdog(limits, joints), friction, 2.0, normal) == (None, [])
+    weak_pull = lambda s: -(8.0 + 0.1 * math.sin(40.0 * s)) * normal  # noqa: E731
+    assert _vector_run(make_watchdog(limits, joints), weak_pull, 1.0, normal) == (None, [])
+    off_contact = _vector_run(make_watchdog(limits, joints), flipped, 2.0, normal, False)
+    assert off_contact == (None, [])
+    for bad in ({"direction_cosine": 1.0}, {"direction_samples": 0},
+                {"direction_force": -1.0}, {"tare_tolerance": 0.0}):  # fmt: skip
+        with pytest.raises(InvalidInput):
+            make_watchdog(limits, joints, **bad)
+
+
+def test_a_re_tare_that_moved_the_zero_trips(limits, joints):
+    """The controller re-tares the sensor at the standoff and reports how far its zero
+    moved: beyond ``tare_tolerance`` (5 N) the watchdog trips before the tool touches."""
+    from massage_opt.safety import TARE_TOLERANCE
+
+    q = np.zeros(N)
+    for shift, trips in ((0.3, False), (TARE_TOLERANCE, False), (19.7, True),
+                         (math.nan, True)):  # fmt: skip
+        dog = make_watchdog(limits, joints)
+        events = dog.check(SafetyInput(0.5, np.zeros(3), 0.5, q, q, tare_shift=shift))
+        assert bool(events) is trips and dog.tripped is trips, shift
+        if trips:
+            assert events[0].cause == "tare_shift" and events[0].values["max"] == TARE_TOLERANCE
+
+
 def test_desired_force_spike_detected_in_one_period(limits, joints):
     onset = 1.0
     k, events = run(
@@ -638,3 +698,46 @@ def test_event_is_json_serializable_and_readable(limits, joints):
     doc = json.loads(json.dumps(event.to_dict()))
     assert doc["cause"] == "force_limit" and doc["kind"] == "safety"
     assert str(event).startswith("safety event at t = 0.000 s: force_limit (force=200")
+
+
+def test_a_stop_mid_strike_brakes_from_the_commanded_state(prepared):
+    """The beat's fist tripped in the tissue on its way down: the stop starts from the command's
+    position, velocity *and* acceleration (the plan is already braking for the strike's
+    bottom), so the fist goes no deeper than the planned bottom; a stop from the velocity
+    alone (acceleration taken as 0) brakes late and goes millimetres deeper."""
+    from massage_opt.control.controller import MassageController, Observation
+    from massage_opt.model.geometry import ToolOnBody
+
+    run = prepared["beat"]
+    session, robot, scene = run.session, run.robot, run.scene
+    on_body = ToolOnBody(robot, session.info.tool, scene)
+
+    def depth(q):  # below the skin at rest, along the normal [m]
+        here = on_body.contact(q)
+        return -here.height * float(here.normal[2])
+
+    planned = np.array([depth(q) for q in session.q])
+    strikes = np.flatnonzero(np.diff((session.f_d > 0.5).astype(int)) == 1) + 1
+    tech = strikes[session.phase[strikes] == "technique"]
+    k0 = int(tech[1])  # the second strike of the technique phase
+    bottom = k0 + int(np.argmax(planned[k0 : k0 + 60]))
+    k_trip = bottom - 6  # 48 ms before the bottom: in the tissue, braking hard
+    speed = (planned[k_trip + 1] - planned[k_trip]) / session.period
+    assert speed > 0.05 and planned[k_trip] > 0  # still moving in at > 5 cm/s
+
+    deepest = {}
+    for name, keep_acceleration in (("full state", True), ("velocity only", False)):
+        ctrl = MassageController(session, robot, scene, payload_mass=1.9)
+        for k in range(k_trip + 1):
+            cmd = ctrl.step(Observation(k * session.period, np.zeros(3), k * session.period))
+        if not keep_acceleration:
+            ctrl._ddq_prev = np.zeros(robot.nq)
+        ctrl.request_stop()
+        reached = []
+        for k in range(k_trip + 1, k_trip + 150):
+            cmd = ctrl.step(Observation(k * session.period, np.zeros(3), k * session.period))
+            assert cmd.phase == "protective_stop"
+            reached.append(depth(cmd.q))
+        deepest[name] = max(reached)
+    assert deepest["full state"] <= planned[bottom] + 1e-3, deepest
+    assert deepest["velocity only"] > deepest["full state"] + 2e-3, deepest

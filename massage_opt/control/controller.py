@@ -33,13 +33,19 @@ Each period :meth:`MassageController.step`:
    planned configuration
    (:class:`~massage_opt.control.diffik.OffsetIK`) and passes the correction through a
    Ruckig online filter within the headroom the plan leaves under the joint limits;
-5. if a watchdog is given, checks the command before it goes out; on a trip the protective
-   stop takes over (a jerk-limited retract along the surface normal, then hold; its
-   commands still screened for NaN).
+5. if a watchdog is given, checks the command before it goes out, and the reading's
+   direction against the normal; on a trip the protective stop takes over from the
+   commanded position, velocity and acceleration (a jerk-limited retract along the
+   surface normal, then hold; its commands still screened for NaN).
+
+The approach re-tares the wrist sensor: the readings over :data:`TARE_TIME` before the tool
+comes within :data:`NEAR_SKIN` of the skin are its new zero, and a zero that moved more
+than the watchdog's ``tare_tolerance`` trips it before the tool touches.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -64,10 +70,12 @@ from massage_opt.model.body import Scene
 from massage_opt.model.geometry import ToolContact, ToolOnBody
 from massage_opt.model.limits import JointLimits
 from massage_opt.model.robot import Robot
-from massage_opt.safety.watchdog import SafetyInput, Watchdog
+from massage_opt.safety.watchdog import TARE_TOLERANCE, SafetyInput, Watchdog
 from massage_opt.techniques import TECHNIQUE_REGISTRY
 from massage_opt.timing.ruckig_retime import OnlineFilter
 from massage_opt.timing.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
 
 #: Vibration head stroke [m] when a constant one is asked for (the joint allows 2 mm).
 VIBRATION_AMPLITUDE = 0.001
@@ -79,6 +87,9 @@ RELEASE_TIME = 0.1
 CONTACT_FORCE = 3.0
 #: Planned clearance under which a measured force is taken as contact [m].
 NEAR_SKIN = 0.01
+#: The re-tare averages the wrist readings over this long before the tool comes within
+#: :data:`NEAR_SKIN` of the skin in the approach [s].
+TARE_TIME = 0.2
 
 
 @dataclass(frozen=True)
@@ -252,22 +263,34 @@ class MassageController:
         self._stop_requested = False
         self._q_prev = session.q[0].copy()
         self._dq_prev = np.zeros(robot.nq)
+        self._ddq_prev = np.zeros(robot.nq)
+        self.bias = np.zeros(3)  # the re-tare's zero (world axes) [N]
+        self._tare_end = _tare_end(session, self._on_body, self._first_contact)
+        self._tare_from = self._tare_end - max(1, int(round(TARE_TIME / self.period)))
+        self._tare_samples: dict[float, np.ndarray] = {}
         self._x_c = 0.0
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
 
     # ------------------------------------------------------------------ the force channel
-    def normal_force(self, force: np.ndarray, stamp: float | None) -> float:
-        """Compressive force along the current normal [N] of a wrist sample (world axes,
-        bias removed) taken at ``stamp`` [s, session time], with the payload's inertia
-        m a removed (a the planned acceleration of the sensor at the sample's time)."""
+    def contact_vector(self, force: np.ndarray, stamp: float | None) -> np.ndarray | None:
+        """The force (3,) [N] the body exerts on the tool, world axes, from a wrist sample
+        (world axes, bias removed) taken at ``stamp`` [s, session time]: the payload's
+        inertia m a removed (a the planned acceleration of the sensor at the sample's time)
+        and the re-tare's zero subtracted. None before the first sample."""
         if stamp is None or not math.isfinite(stamp):
-            return 0.0
+            return None
         traj = self.session
         ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
         acc = _sensor_acceleration(self.robot, self._sensor_data, self._sensor_fid, traj, ks,
                                    self.scene)  # fmt: skip
-        return float((np.asarray(force) + self.payload_mass * acc) @ self._normal)
+        return np.asarray(force, dtype=float) + self.payload_mass * acc - self.bias
+
+    def normal_force(self, force: np.ndarray, stamp: float | None) -> float:
+        """Compressive force along the current normal [N] of a wrist sample
+        (:meth:`contact_vector`)."""
+        vector = self.contact_vector(force, stamp)
+        return 0.0 if vector is None else float(vector @ self._normal)
 
     def _reference_at(self, stamp: float | None, f_ctrl: float, given: bool) -> float:
         """The desired force [N] the reading taken at ``stamp`` [s] is compared with: the
@@ -339,15 +362,21 @@ class MassageController:
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
             x_learn = self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
-        q_send, dq_send = self._joint_command(q_ref, dq_ref, self._x_c + x_learn, normal,
-                                              self._angle)  # fmt: skip
+        q_send, dq_send, ddq_send = self._joint_command(
+            q_ref, dq_ref, traj.ddq[k], self._x_c + x_learn, normal, self._angle
+        )
+        tare_shift = self._retare(k, obs)
+        if tare_shift is not None and self.watchdog is None and tare_shift > TARE_TOLERANCE:
+            log.warning("re-tare at t = %.3f s moved the sensor's zero by %.1f N", t, tare_shift)
         if self.watchdog is not None and self.stop is None:
             region = self._region_now(obs, planned)
+            vector = self.contact_vector(obs.wrist_force, obs.wrist_stamp)
             self._screen(SafetyInput(
                 t=t,
-                # the sensor's own reading (world axes, bias removed): a frozen driver
-                # repeats it bit for bit, which the watchdog checks
-                force=np.array(obs.wrist_force, dtype=float),
+                # the contact force (inertia and the re-tare's zero removed) is judged; the
+                # sensor's own reading goes as sensor_value: a frozen driver repeats it
+                # bit for bit, which the watchdog checks
+                force=np.array(obs.wrist_force, dtype=float) if vector is None else vector,
                 sensor_stamp=obs.wrist_stamp,
                 q_command=q_send,
                 q_previous=self._q_prev,
@@ -355,6 +384,8 @@ class MassageController:
                 desired_force=f_d,
                 region=region,
                 sensor_value=obs.wrist_force,
+                normal=normal,
+                tare_shift=tare_shift,
             ), events)  # fmt: skip
             if self.watchdog.tripped:
                 vibration = self.protective_stop() or vibration
@@ -371,8 +402,9 @@ class MassageController:
             if not np.all(np.isfinite(q_next)):
                 q_next = self._q_prev.copy()  # hold rather than send a NaN
             dq_send = (q_next - self._q_prev) / period
+            ddq_send = (dq_send - self._dq_prev) / period
             q_send = q_next
-        self._q_prev, self._dq_prev = q_send, dq_send
+        self._q_prev, self._dq_prev, self._ddq_prev = q_send, dq_send, ddq_send
         return Command(
             q=q_send,
             dq=dq_send,
@@ -394,11 +426,12 @@ class MassageController:
 
     def protective_stop(self) -> tuple[bool, float, float] | None:
         """Start the protective stop now (retract along the surface normal, then hold) from
-        the last command; returns the vibration switch-off if the module was running."""
+        the last command's position, velocity and acceleration, at the arm's full limits;
+        returns the vibration switch-off if the module was running."""
         if self.stop is None:
             self.stop = ProtectiveStop(
                 self.robot, self.tool, self._normal, self._q_prev, dq=self._dq_prev,
-                period=self.period, robot_base=self.scene.robot_base,
+                ddq=self._ddq_prev, period=self.period, robot_base=self.scene.robot_base,
             )  # fmt: skip
         if self.vibrating:
             self.vibrating = False
@@ -436,11 +469,12 @@ class MassageController:
         return (True, self._vib_frequency, stroke)
 
     def _joint_command(
-        self, q_ref: np.ndarray, dq_ref: np.ndarray, offset: float, normal: np.ndarray,
-        angle: float = 0.0,
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        self, q_ref: np.ndarray, dq_ref: np.ndarray, ddq_ref: np.ndarray, offset: float,
+        normal: np.ndarray, angle: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """The plan plus the offset along the pressing direction (and the beat's turn
-        [rad] about the stroke's x axis), through the filter."""
+        [rad] about the stroke's x axis), through the filter: position, velocity and
+        acceleration of the command."""
         turn = angle * self._turn_axis if angle != 0.0 else None
         q_cmd = self._ik.solve(q_ref, offset * (self._R_base.T @ (-normal)), turn)
         correction = q_cmd - q_ref
@@ -455,12 +489,33 @@ class MassageController:
             current = self._filter.state
             state = self._filter.reset(np.asarray(current[0]) if current is not None
                                        else correction)  # fmt: skip
-        return q_ref + np.asarray(state[0]), dq_ref + np.asarray(state[1])
+        return (q_ref + np.asarray(state[0]), dq_ref + np.asarray(state[1]),
+                ddq_ref + np.asarray(state[2]))  # fmt: skip
 
     def _region_now(self, obs: Observation, planned: ToolContact) -> str | None:
         """The region under the tool now (measured last period), not the plan's."""
         here = planned if obs.q is None else self._on_body.contact(obs.q)
         return here.region if here.region is not None else self.region
+
+    def _retare(self, k: int, obs: Observation) -> float | None:
+        """Collect the standoff's readings; at its end take their mean as the sensor's new
+        zero and return how far it moved [N] (None on every other period). A zero that
+        moved more than the watchdog allows is not taken."""
+        if not self._tare_from <= k <= self._tare_end or obs.wrist_stamp is None:
+            return None
+        vector = self.contact_vector(obs.wrist_force, obs.wrist_stamp)
+        if k < self._tare_end:
+            if vector is not None and np.all(np.isfinite(vector)):
+                self._tare_samples[float(obs.wrist_stamp)] = vector  # one per sensor sample
+            return None
+        if len(self._tare_samples) < 3:
+            return None
+        moved = np.mean(list(self._tare_samples.values()), axis=0)
+        shift = float(np.linalg.norm(moved))
+        tolerance = TARE_TOLERANCE if self.watchdog is None else self.watchdog.tare_tolerance
+        if shift <= tolerance:
+            self.bias = self.bias + moved
+        return shift
 
     def _screen(self, inp: SafetyInput, events: list) -> None:
         for e in self.watchdog.check(inp):  # type: ignore[union-attr]
@@ -478,6 +533,19 @@ class MassageController:
                                  "lever": self.beat.stroke.lever,
                                  "cycle": self.beat.stroke.cycle}  # fmt: skip
         return out
+
+
+
+def _tare_end(session: Trajectory, on_body: ToolOnBody, first_contact: int) -> int:
+    """The approach sample at which the planned tool comes within :data:`NEAR_SKIN` of
+    the skin before the first contact (the session's length if it never does)."""
+    k = min(first_contact, session.n_samples)
+    while k > 0:
+        here = on_body.contact(session.q[k - 1])
+        if here.height * float(here.normal[2]) >= NEAR_SKIN:
+            break
+        k -= 1
+    return k
 
 
 def correction_limits(

@@ -55,6 +55,7 @@ from massage_opt.safety.limits import (
 from massage_opt.safety.watchdog import (
     CAUSES,
     SENSOR_RANGE,
+    TARE_TOLERANCE,
     SafetyEvent,
     SafetyInput,
     Watchdog,
@@ -67,6 +68,7 @@ __all__ = [
     "REDUCED_SPEED",
     "ROBOT_MOVING_MASS",
     "SENSOR_RANGE",
+    "TARE_TOLERANCE",
     "TOOL_CONTACT_AREA",
     "IsoRegion",
     "PlanCheck",

@@ -2,12 +2,13 @@
 
 :class:`Watchdog` checks the measured force against the limit minus a margin (and where
 the force rate is taking it), the force rate, the sensor's health (stale samples,
-saturation, NaN, a value frozen bit-for-bit), the command (NaN, a jump larger than one
-period at the velocity limit, out of the joint range), the desired force, and contact lost
-where contact is expected. Any trip latches: the watchdog stays tripped until
-:meth:`Watchdog.restart` (or :meth:`Watchdog.reset`) is called explicitly (ISO 13482:
-manual restart). On a trip the loop hands over to the protective stop
-(:class:`massage_opt.control.stop.ProtectiveStop`).
+saturation, NaN, a value frozen bit-for-bit), whether the reading can be trusted (a re-tare
+at the standoff that moved, a force that is not compressive along the surface normal), the
+command (NaN, a jump larger than one period at the velocity limit, out of the joint range),
+the desired force, and contact lost where contact is expected. Any trip latches: the
+watchdog stays tripped until :meth:`Watchdog.restart` (or :meth:`Watchdog.reset`) is called
+explicitly (ISO 13482: manual restart). On a trip the loop hands over to the protective
+stop (:class:`massage_opt.control.stop.ProtectiveStop`).
 
 The watchdog takes plain numbers and arrays (no PyBullet), so the same code runs against a
 real arm's sensor stream.
@@ -36,6 +37,9 @@ log = logging.getLogger(__name__)
 
 # Robotiq FT 300-S range (datasheet; docs/facts.md#ft-300-s-sensor) [N].
 SENSOR_RANGE = 300.0
+#: Largest shift of the wrist sensor's zero at a re-tare [N]: fifty times the FT 300-S's
+#: 0.1 N noise, a quarter of a light press's force.
+TARE_TOLERANCE = 5.0
 
 
 @dataclass(frozen=True)
@@ -69,12 +73,14 @@ CAUSES = (
     "command_nan",
     "contact_lost",
     "desired_force",
+    "force_direction",
     "force_limit",
     "force_rate",
     "sensor_frozen",
     "sensor_nan",
     "sensor_saturated",
     "sensor_timeout",
+    "tare_shift",
 )
 
 
@@ -95,6 +101,11 @@ class SafetyInput:
         sensor_value: The sensor's raw reading (e.g. its force vector [N]) if ``force`` is
             derived from it (projected on a normal that moves): the frozen, NaN and
             saturation checks then look at this value, bit for bit.
+        normal: Outward unit surface normal under the tool (3,) (world), with ``force`` a
+            vector: while contact is expected the force must push along it (the direction
+            check).
+        tare_shift: How far [N] the sensor's zero moved since the last tare, on the period
+            the controller re-tares it at the standoff (None: no tare this period).
     """
 
     t: float
@@ -106,6 +117,8 @@ class SafetyInput:
     desired_force: float = 0.0
     region: str | None = None
     sensor_value: Any = None
+    normal: Any = None
+    tare_shift: float | None = None
 
 
 class Watchdog:
@@ -132,6 +145,13 @@ class Watchdog:
         lookahead: Horizon [s] over which the current force rise may not cross the hard
             force limit (about three 8 ms periods: the stop's reaction time).
         jump_tolerance: Relative slack on the one-period velocity jump.
+        tare_tolerance: Largest shift of the sensor's zero at a re-tare [N]
+            (:data:`TARE_TOLERANCE`).
+        direction_force: Force [N] above which its direction is judged (below it the
+            payload's inertia and friction dominate).
+        direction_cosine: Smallest cosine between the force and the outward normal while
+            in contact (0.5: 60 degrees, twice the friction angle of skin, mu about 0.5).
+        direction_samples: Consecutive new sensor samples in a wrong direction that trip.
     """
 
     def __init__(
@@ -152,6 +172,10 @@ class Watchdog:
         max_force_rate: float | None = None,
         lookahead: float = 0.025,
         jump_tolerance: float = 0.05,
+        tare_tolerance: float = TARE_TOLERANCE,
+        direction_force: float = 10.0,
+        direction_cosine: float = 0.5,
+        direction_samples: int = 3,
     ) -> None:
         if not isinstance(limits, SafetyLimits):
             raise InvalidInput("limits", type(limits).__name__, "a SafetyLimits")
@@ -177,6 +201,14 @@ class Watchdog:
         )
         self.lookahead = positive("lookahead", lookahead, allow_zero=True)
         self.jump_tolerance = positive("jump_tolerance", jump_tolerance, allow_zero=True)
+        self.tare_tolerance = positive("tare_tolerance", tare_tolerance)
+        self.direction_force = positive("direction_force", direction_force)
+        if not -1.0 < direction_cosine < 1.0:
+            raise InvalidInput("direction_cosine", direction_cosine, "a cosine in (-1, 1)")
+        self.direction_cosine = float(direction_cosine)
+        if int(direction_samples) != direction_samples or direction_samples < 1:
+            raise InvalidInput("direction_samples", direction_samples, "an integer >= 1")
+        self.direction_samples = int(direction_samples)
         self.events: list[SafetyEvent] = []
         self.reset()
 
@@ -201,6 +233,7 @@ class Watchdog:
         self._contact_made = False
         self._no_contact_since: float | None = None
         self._t0: float | None = None
+        self._wrong_direction = 0
 
     @property
     def first_trip(self) -> SafetyEvent | None:
@@ -327,7 +360,8 @@ class Watchdog:
 
         # Rate: least-squares slope over the last three *new* samples (20 ms at 100 Hz; the
         # sensor is slower than the loop), so one outlier sample does not read as a ramp.
-        if valid and (not self._samples or cast(float, stamp) > self._samples[-1][0]):
+        fresh = valid and (not self._samples or cast(float, stamp) > self._samples[-1][0])
+        if fresh:
             self._samples.append((cast(float, stamp), force))
             if len(self._samples) >= 2:
                 ts = np.array([s for s, _ in self._samples])
@@ -361,6 +395,28 @@ class Watchdog:
                     out.append(("contact_lost", values))
         else:
             self._contact_made, self._no_contact_since = False, None
+        out += self._check_trust(t, inp, raw, fresh)
+        return out
+
+    def _check_trust(
+        self, t: float, inp: SafetyInput, raw: np.ndarray, fresh: bool
+    ) -> list[tuple[str, dict[str, Any]]]:
+        """Whether the reading can be believed: the re-tare and the force's direction."""
+        out: list[tuple[str, dict[str, Any]]] = []
+        if inp.tare_shift is not None and not float(inp.tare_shift) <= self.tare_tolerance:
+            out.append(("tare_shift", {"shift": float(inp.tare_shift),
+                                       "max": self.tare_tolerance}))  # fmt: skip
+        if inp.normal is not None and raw.size >= 3:
+            n = np.asarray(inp.normal, dtype=float).reshape(-1)[:3]
+            size = float(np.linalg.norm(raw[:3]))
+            if fresh:  # judged once per sensor sample (the sensor is slower than the loop)
+                wrong = (inp.contact_expected and size > self.direction_force
+                         and float(raw[:3] @ n) < self.direction_cosine * size)  # fmt: skip
+                self._wrong_direction = self._wrong_direction + 1 if wrong else 0
+            if self._wrong_direction >= self.direction_samples:
+                cosine = float(raw[:3] @ n) / size if size > 0 else 0.0
+                out.append(("force_direction", {"force": size, "cosine": cosine,
+                                                "min_cosine": self.direction_cosine}))  # fmt: skip
         return out
 
 
@@ -386,6 +442,7 @@ def default_watchdog(
 __all__ = [
     "CAUSES",
     "SENSOR_RANGE",
+    "TARE_TOLERANCE",
     "SafetyEvent",
     "SafetyInput",
     "Watchdog",
