@@ -56,6 +56,7 @@ from massage_opt.analysis.page import write_page
 from massage_opt.analysis.plots import plot_hands, plot_joints, plot_recordings, run_trace
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.analysis.replay import replay_run
+from massage_opt.analysis.safety import SafetyMargin, safety_margin
 from massage_opt.errors import (
     FileFormatError,
     InvalidInput,
@@ -501,6 +502,8 @@ def _run(
         entry = tech_report.get("techniques", {}).get(name)
         if isinstance(entry, dict):
             entry["safety_events"] = events
+            margin = done[name].margin
+            entry["safety_margin"] = margin.to_dict() if margin is not None else None
     report = {
         "format": "massage_opt.reproduce",
         "version": REPORT_VERSION,
@@ -578,6 +581,7 @@ class _TechniqueRun:
     station_run: StationRun | None = None
     corrections: dict[str, Any] | None = None
     plan_scene: Any = None  # the scene the plan was made in (a station arm's own base)
+    margin: SafetyMargin | None = None  # judged on the true tissue force
 
 
 def _technique(
@@ -647,7 +651,10 @@ def _technique(
             say(f"[{name}]   t = {e['t']:.3f} s: {e['cause']} {e['values']}")
     else:
         say(f"[{name}] safety watchdog off")
-    return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene)
+    margin = safety_margin(run, scene)  # the true tissue force (both hands' on a station)
+    say(f"[{name}] {margin}")
+    return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene,
+                         margin)  # fmt: skip
 
 
 def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any

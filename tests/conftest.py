@@ -103,4 +103,3 @@ def tiny(tmp_path_factory, robot, scene):
     result = reproduce(out, quick=True, techniques=("press",), robot=robot, scene=scene,
                        progress=lines.append, tissue="surface")  # fmt: skip
     return result, out, lines
-

@@ -15,6 +15,8 @@ import math
 import numpy as np
 import pytest
 
+from massage_opt.analysis.safety import safety_margin
+from massage_opt.errors import InvalidInput
 from massage_opt.pipeline import session_of
 from massage_opt.safety import SafetyLimits, Watchdog
 from massage_opt.sim import run as simulate_mod
@@ -61,25 +63,14 @@ def run(setup, technique, faults, duration):
 
 
 def outcome(setup, log, fault_at):
-    """Peak force after the onset, its margin to the limit of the region under the tool,
-    and the control periods from the onset to the first trip."""
+    """Peak force after the onset (true tissue force or plate), the true force's margin to
+    the limit of the region under the tool (the library's :func:`safety_margin`), and the
+    control periods from the onset to the first trip."""
     robot, scene, limits, trajs = setup
-    tool = log.info.tool
     after = log.t >= fault_at
     force = np.maximum(log.true_force, log.plate_force)
-    margins = []
-    for k in np.flatnonzero(after):
-        x, y = log.tool_pose[k, :2]
-        try:
-            region = scene.region_at(x, y).name
-        except Exception:  # tool over no region (lifted away): the strictest limit
-            region = min(limits.regions, key=lambda r: limits.force_limit(r, tool))
-        margins.append(limits.force_limit(region, tool) - force[k])
-    k_min = int(np.argmin(margins))
+    judged = safety_margin(log, scene, limits, fault_at=fault_at)
     safety = [e for e in log.events if e.get("kind") == "safety"]
-    periods = None
-    if safety:
-        periods = int(round((safety[0]["t"] - fault_at) / PERIOD))
     unload = None  # periods from the trip until the tissue force is below 1 N
     if safety:
         k_trip = int(np.searchsorted(log.t, safety[0]["t"] - 1e-9))
@@ -89,10 +80,10 @@ def outcome(setup, log, fault_at):
         "periods_to_unload": unload,
         "peak_force": float(np.max(force[after])),
         "peak_before": float(np.max(force[~after], initial=0.0)),
-        "margin": float(margins[k_min]),
+        "margin": judged.margin,
         "first_event": safety[0]["cause"] if safety else None,
         "event_values": safety[0]["values"] if safety else None,
-        "periods_to_stop": periods,
+        "periods_to_stop": judged.periods_to_stop,
         "stop_rows": int(np.count_nonzero(log.phase == "protective_stop")),
     }
     print(f"\n{log.meta.get('technique')}: {out}")
@@ -248,6 +239,11 @@ def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
     assert summary["first_event"]["cause"] == "desired_force"
     assert summary["first_event"]["t"] == pytest.approx(PRESS_FAULT_AT, abs=PERIOD)
     assert summary["faults"] == [spec] and summary["units"]["peak_true_force"] == "N"
+    # judged on the true tissue force, from the onset: the spike never reached the tissue
+    assert summary["periods_to_stop"] == 0 and summary["completed"] is False
+    assert summary["limit"] == 210.0 and summary["region"] == "lumbar"
+    assert summary["margin"] == pytest.approx(210.0 - summary["peak_true_force"])
+    assert summary["peak_true_force"] < 50.0
     for bad in (["--fault", "tickle:at=1"], ["--fault", "stiffness_step:factor"],
                 ["--tissue-scale", "0"]):  # fmt: skip
         assert main(["simulate", str(traj), "--out", str(tmp_path / "x.csv"), *bad]) == 2
@@ -280,6 +276,23 @@ def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margi
         first_contact = log.t[np.flatnonzero(log.f_d > 0)[0]]
         assert watchdog.first_trip.t < first_contact, (watchdog.first_trip, first_contact)
         assert out["peak_force"] < 20.0, out
+
+
+def test_a_small_drift_of_the_zero_is_re_tared_away(setup):
+    """A 3 N offset from the start (within the 5 N tolerance) is the new zero after the
+    approach's re-tare: the press then tracks f_d on the plate as the clean run does,
+    instead of pressing 3 N harder."""
+    from massage_opt.sim.faults import parse_fault
+
+    runs = {name: run(setup, "press", faults, PRESS_RUN)[0] for name, faults in
+            (("clean", []), ("drift", [parse_fault("sensor_bias:at=0,offset=0/0/-3")]))}  # fmt: skip
+    offsets = {}
+    for name, log in runs.items():
+        assert [e for e in log.events if e.get("kind") == "safety"] == [], name
+        contact = log.mask("technique") | (log.phase == "contact")
+        offsets[name] = float(np.mean((log.plate_force - log.f_d)[contact]))
+    print(f"\nplate - f_d, mean over the contact [N]: {offsets}")
+    assert abs(offsets["drift"] - offsets["clean"]) < 0.5, offsets
 
 
 class _OneSensor:
@@ -325,3 +338,36 @@ def test_intermittent_dropouts_hold_the_last_sample_part_of_each_period():
     assert 0.4 < 1.0 - gaps.mean() < 0.6 and gaps.any() and not gaps.all()
     with pytest.raises(Exception, match=r"\(0, 1\)"):
         SensorIntermittent(0.0, fraction=1.5)
+
+
+def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
+    """A body moving up into the palm mid-press: the offline envelope (the watchdog, the
+    stop at the arm's full limits and the tissue law) gives the speed below which the stop
+    keeps the true force under the lumbar region's 210 N; in PyBullet a body at half of it
+    stays well under, one at 1.25 times it goes over, as the envelope says it must."""
+    from massage_opt.control.envelope import body_speed_envelope
+    from massage_opt.model.geometry import ToolOnBody
+
+    robot, scene, limits, trajs = setup
+    traj = trajs["press"]
+    envelope = body_speed_envelope(traj, robot, scene, PRESS_FAULT_AT)
+    assert envelope.limit == 210.0 and envelope.region == "lumbar"
+    assert 0.03 < envelope.speed < 0.2, envelope  # measured: 0.070 m/s
+    assert np.all(envelope.peaks[envelope.speeds < envelope.speed] <= 210.0)
+    normal = ToolOnBody(robot, traj.info.tool, scene).contact(
+        traj.q[int(round(PRESS_FAULT_AT / PERIOD))]
+    ).normal
+    peaks = {}
+    for factor in (0.5, 1.25):
+        v = factor * envelope.speed
+        shift = BodyShift(PRESS_FAULT_AT, offset=0.04 * normal, ramp=0.04 / v)
+        log, _ = run(setup, "press", [shift], PRESS_FAULT_AT + 0.04 / v + 0.4)
+        judged = safety_margin(log, scene, limits, fault_at=PRESS_FAULT_AT)
+        assert np.all(np.isfinite(log.q_command))
+        peaks[factor] = judged.peak_true_force
+    assert peaks[0.5] < 0.5 * 210.0, peaks  # measured: 53 N
+    assert peaks[1.25] > 210.0, peaks  # measured: 237 N: outside the envelope
+    with pytest.raises(InvalidInput, match="in contact"):
+        body_speed_envelope(traj, robot, scene, 0.0)  # the approach: nothing to press on
+    with pytest.raises(InvalidInput, match="within the run"):
+        safety_margin(log, scene, limits, fault_at=log.t[-1] + 1.0)

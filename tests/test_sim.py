@@ -208,6 +208,9 @@ class _RegionRecorder:
     def tripped(self):
         return self.inner.tripped
 
+    def __getattr__(self, name):  # the watchdog's settings (tare_tolerance, ...)
+        return getattr(self.inner, name)
+
 
 def test_push_strokes_along_the_body_in_contact(runs):
     robot, scene, p = runs
@@ -311,6 +314,12 @@ def test_tiny_reproduce_writes_valid_report(tiny):
     assert report["techniques"]["press"]["safety_events"] == []
     assert "[press] safety events: 0" in lines
     assert "safety events (watchdog on" in (tmp_path / "table.txt").read_text()
+    # its margin is the true tissue force's, against the lumbar region's 210 N
+    margin = report["techniques"]["press"]["safety_margin"]
+    peak = float(np.max(result.logs["press"].true_force))
+    assert margin["peak_true_force"] == pytest.approx(peak) and margin["completed"] is True
+    assert margin["limit"] == 210.0 and margin["margin"] == pytest.approx(210.0 - peak)
+    assert any(line.startswith("[press] peak true force") for line in lines)
 
 
 @pytest.mark.xdist_group("tiny-reproduce")

@@ -288,6 +288,23 @@ def _safety(report: Mapping[str, Any]) -> str:
         f"<p>Watchdog {'on (ISO/TS 15066 limits)' if watchdog else 'OFF'}; "
         f"safety events: <b>{_e(total)}</b>.</p>",
     ]
+    margins = []
+    for name, tech in report.get("techniques", {}).items():
+        m = tech.get("safety_margin")
+        if isinstance(m, Mapping):
+            margins.append(
+                f'<tr><td class="name">{_e(name)}</td><td>{_num(m.get("peak_true_force"), 1)}'
+                f'</td><td>{_num(m.get("peak_time"), 2)}</td><td>{_num(m.get("limit"), 0)}</td>'
+                f'<td class="name">{_e(m.get("region"))}</td><td>{_num(m.get("margin"), 1)}</td>'
+                "</tr>"
+            )
+    if margins:
+        out.append(
+            "<p>Margins on the true tissue force (the simulation's exact contact force; the "
+            "wrist channel saturates at the sensor's range):</p><table><tr><th>technique</th>"
+            "<th>peak [N]</th><th>at [s]</th><th>limit [N]</th><th>region</th>"
+            "<th>margin [N]</th></tr>" + "".join(margins) + "</table>"
+        )
     rows = []
     for name, tech in report.get("techniques", {}).items():
         for event in tech.get("safety_events", []):

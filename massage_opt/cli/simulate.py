@@ -15,11 +15,11 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.evaluate import evaluate_run
+from massage_opt.analysis.safety import safety_margin
 from massage_opt.cli import add_command, progress_line
 from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.body import Scene, default_scene
@@ -143,6 +143,11 @@ def run(args: argparse.Namespace) -> int:
         for channel, err in result.tracking.items():
             print(f"tracking ({channel}): RMS {err.rms:.2f} N, max {err.max:.2f} N")
     safety = [e for e in log.events if e.get("kind") == "safety"]
+    # margins and periods to the stop from the first --fault's onset (--tissue-scale is
+    # the patient, not a fault)
+    onset = min(parse_fault(spec).at for spec in args.fault) if args.fault else None
+    outcome = safety_margin(log, scene, fault_at=onset)
+    print(outcome)
     args.summary = jsonable({
         "run_log": str(out), "technique": log.technique, "tissue": args.tissue,
         "simulated_time": log.meta.get("simulated_time"),
@@ -150,11 +155,13 @@ def run(args: argparse.Namespace) -> int:
         "watchdog": not args.no_watchdog, "faults": args.fault,
         "tissue_scale": args.tissue_scale, "safety_events": safety,
         "first_event": safety[0] if safety else None,
-        "peak_true_force": float(np.max(log.true_force)) if len(log.t) else None,
+        # judged on the true tissue force (the wrist log saturates at the sensor's range)
+        **outcome.to_dict(),
         "expert": result.expert.to_dict() if result is not None else None,
         "tracking": ({k: dataclasses.asdict(v) for k, v in result.tracking.items()}
                      if result is not None else None),
-        "units": {"simulated_time": "s", "peak_true_force": "N", "t": "s", "tracking": "N"},
+        "units": {"simulated_time": "s", "peak_true_force": "N", "peak_time": "s",
+                  "margin": "N", "limit": "N", "t": "s", "tracking": "N"},
     })  # fmt: skip
     if args.no_watchdog:
         print("safety watchdog: OFF (--no-watchdog): no safety check was made")

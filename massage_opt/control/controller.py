@@ -39,8 +39,9 @@ Each period :meth:`MassageController.step`:
    surface normal, then hold; its commands still screened for NaN).
 
 The approach re-tares the wrist sensor: the readings over :data:`TARE_TIME` before the tool
-comes within :data:`NEAR_SKIN` of the skin are its new zero, and a zero that moved more
-than the watchdog's ``tare_tolerance`` trips it before the tool touches.
+comes within :data:`NEAR_SKIN` of the skin are its new zero (if it moved by at least
+:data:`TARE_DEADBAND`), and a zero that moved more than the watchdog's ``tare_tolerance``
+trips it before the tool touches.
 """
 
 from __future__ import annotations
@@ -90,6 +91,10 @@ NEAR_SKIN = 0.01
 #: The re-tare averages the wrist readings over this long before the tool comes within
 #: :data:`NEAR_SKIN` of the skin in the approach [s].
 TARE_TIME = 0.2
+#: A re-tare that moved the zero by less than this [N] is not applied: the approach is
+#: still decelerating there, and the payload's inertia, removed with the *planned*
+#: acceleration, leaves about 0.3 N (measured) that is not the sensor's.
+TARE_DEADBAND = 1.0
 
 
 @dataclass(frozen=True)
@@ -500,7 +505,8 @@ class MassageController:
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new
         zero and return how far it moved [N] (None on every other period). A zero that
-        moved more than the watchdog allows is not taken."""
+        moved more than the watchdog allows is not taken (the watchdog trips), nor one
+        within :data:`TARE_DEADBAND`."""
         if not self._tare_from <= k <= self._tare_end or obs.wrist_stamp is None:
             return None
         vector = self.contact_vector(obs.wrist_force, obs.wrist_stamp)
@@ -513,7 +519,7 @@ class MassageController:
         moved = np.mean(list(self._tare_samples.values()), axis=0)
         shift = float(np.linalg.norm(moved))
         tolerance = TARE_TOLERANCE if self.watchdog is None else self.watchdog.tare_tolerance
-        if shift <= tolerance:
+        if TARE_DEADBAND <= shift <= tolerance:
             self.bias = self.bias + moved
         return shift
 
@@ -533,7 +539,6 @@ class MassageController:
                                  "lever": self.beat.stroke.lever,
                                  "cycle": self.beat.stroke.cycle}  # fmt: skip
         return out
-
 
 
 def _tare_end(session: Trajectory, on_body: ToolOnBody, first_contact: int) -> int:
@@ -679,6 +684,8 @@ __all__ = [
     "CONTACT_FORCE",
     "NEAR_SKIN",
     "RELEASE_TIME",
+    "TARE_DEADBAND",
+    "TARE_TIME",
     "VIBRATION_AMPLITUDE",
     "Command",
     "MassageController",

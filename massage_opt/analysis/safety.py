@@ -1,0 +1,113 @@
+"""A run's safety outcome, judged on the *true* tissue force.
+
+The wrist channel is what the controller and the watchdog saw: it saturates at the
+sensor's range, lags by a sample and reads whatever a faulty sensor says. The margins a
+user quotes are the tissue's: :func:`safety_margin` takes the exact tissue force of each
+period (``RunLog.true_force``) against the ISO/TS 15066 limit of the region under the
+tool at that period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from massage_opt.errors import InvalidInput
+from massage_opt.model.body import Scene
+from massage_opt.safety.limits import SafetyLimits
+
+
+@dataclass(frozen=True)
+class SafetyMargin:
+    """The safety outcome of one run.
+
+    Attributes:
+        peak_true_force: Largest true tissue force [N] (after ``fault_at`` if given).
+        peak_time: Its time [s].
+        margin: Smallest ``limit - true force`` over the periods [N] (negative: over).
+        limit: The limit at that period [N] (ISO/TS 15066, the tool's region).
+        region: The region under the tool at that period (the strictest region's name
+            where the tool was over none).
+        first_event: The first safety event (``t`` [s], ``cause``, ``values``), or None.
+        periods_to_stop: Control periods from ``fault_at`` to the first event (None without
+            a fault time or an event).
+        completed: The run went on to its requested end (no protective stop ended it).
+    """
+
+    peak_true_force: float
+    peak_time: float
+    margin: float
+    limit: float
+    region: str
+    first_event: dict[str, Any] | None
+    periods_to_stop: int | None
+    completed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return asdict(self)
+
+    def __str__(self) -> str:
+        event = self.first_event
+        first = f"{event['cause']} at {event['t']:.3f} s" if event else "no safety event"
+        return (f"peak true force {self.peak_true_force:.1f} N at {self.peak_time:.2f} s; "
+                f"margin {self.margin:.1f} N to the {self.limit:.0f} N limit ({self.region}); "
+                f"{first}")  # fmt: skip
+
+
+def safety_margin(
+    log: Any, scene: Scene, limits: SafetyLimits | None = None, *, fault_at: float | None = None
+) -> SafetyMargin:
+    """The run's peak true tissue force and its margin to the limit of the region under the
+    tool, period by period (from ``fault_at`` [s] on, if given).
+
+    Args:
+        log: A :class:`~massage_opt.sim.log.RunLog` (its ``true_force``, ``tool_pose``,
+            ``phase``, ``events`` and plan info's tool).
+        scene: The body (its regions).
+        limits: Safety limits (default: the scene's ISO/TS 15066 ones).
+        fault_at: The fault's onset [s]: the margin is taken from there and the periods to
+            the stop counted from it.
+
+    Raises:
+        InvalidInput: An empty log, or no period at or after ``fault_at``.
+    """
+    limits = SafetyLimits.from_scene(scene) if limits is None else limits
+    t = np.asarray(log.t, dtype=float)
+    after = np.ones(t.size, dtype=bool) if fault_at is None else t >= float(fault_at) - 1e-9
+    if not after.any():
+        raise InvalidInput("fault_at", fault_at, f"a time within the run (0 to {t[-1]:.2f} s)"
+                           if t.size else "a run with at least one period")  # fmt: skip
+    tool = log.info.tool if log.info is not None else "palm"
+    strictest = min(limits.regions, key=lambda r: limits.force_limit(r, tool))
+    force = np.nan_to_num(np.asarray(log.true_force, dtype=float), nan=np.inf)
+    rows = np.flatnonzero(after)
+    regions = [_region(scene, log.tool_pose[k, 0], log.tool_pose[k, 1], strictest) for k in rows]
+    limit_of = {r: limits.force_limit(r, tool) for r in set(regions)}
+    margins = np.array([limit_of[r] for r in regions]) - force[rows]
+    worst = int(np.argmin(margins))
+    peak = int(rows[np.argmax(force[rows])])
+    safety = [e for e in log.events if e.get("kind") == "safety"]
+    first = safety[0] if safety else None
+    periods = None
+    if first is not None and fault_at is not None:
+        periods = int(round((float(first["t"]) - float(fault_at)) / float(log.period)))
+    stopped = bool(np.any(np.asarray(log.phase) == "protective_stop"))
+    return SafetyMargin(
+        peak_true_force=float(force[peak]), peak_time=float(t[peak]),
+        margin=float(margins[worst]), limit=float(limit_of[regions[worst]]),
+        region=regions[worst], first_event=first, periods_to_stop=periods,
+        completed=not stopped,
+    )  # fmt: skip
+
+
+def _region(scene: Scene, x: float, y: float, strictest: str) -> str:
+    try:
+        return scene.region_at(x, y).name
+    except InvalidInput:  # the tool is over no region (lifted away, or off the body)
+        return strictest
+
+
+__all__ = ["SafetyMargin", "safety_margin"]
