@@ -17,8 +17,11 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from massage_opt.analysis.evaluate import TechniqueEvaluation, evaluate_run
 from massage_opt.control.correction import CORRECTIONS
+from massage_opt.control.envelope import guarded_contact_speed
 from massage_opt.errors import InvalidInput, MassageOptError, UnknownName
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.collision import MIN_DISTANCE, DistanceCheck, StationGeometry
@@ -131,7 +134,14 @@ def session_of(
     # profile: the push lands and sinks at the start of each stroke)
     rests = kind is not None and not kind.position_mode and not kind.stroke
     dwell = CONTACT_DWELL if rests else 0.0
-    return session(start, cycle, n, robot.limits, robot=robot, scene=scene, dwell=dwell)
+    guard = None
+    if rests and np.any(cycle.f_d > 0):
+        # guarded contact: meet the skin no faster than the arm can brake on the
+        # stiffest patient the library supports
+        q_touch = cycle.q[int(np.flatnonzero(cycle.f_d > 0)[0])]
+        guard = guarded_contact_speed(robot, scene, cycle.info.tool, q_touch).speed
+    return session(start, cycle, n, robot.limits, robot=robot, scene=scene, dwell=dwell,
+                   contact_speed=guard)  # fmt: skip
 
 
 def prepare(

@@ -29,6 +29,7 @@ from massage_opt.sim.faults import (
     SensorNoise,
     StiffnessStep,
 )
+from massage_opt.timing import retime
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -284,8 +285,9 @@ def test_a_small_drift_of_the_zero_is_re_tared_away(setup):
     instead of pressing 3 N harder."""
     from massage_opt.sim.faults import parse_fault
 
-    runs = {name: run(setup, "press", faults, PRESS_RUN)[0] for name, faults in
-            (("clean", []), ("drift", [parse_fault("sensor_bias:at=0,offset=0/0/-3")]))}  # fmt: skip
+    drift = [parse_fault("sensor_bias:at=0,offset=0/0/-3")]
+    runs = {name: run(setup, "press", faults, PRESS_RUN)[0]
+            for name, faults in (("clean", []), ("drift", drift))}  # fmt: skip
     offsets = {}
     for name, log in runs.items():
         assert [e for e in log.events if e.get("kind") == "safety"] == [], name
@@ -371,3 +373,52 @@ def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
         body_speed_envelope(traj, robot, scene, 0.0)  # the approach: nothing to press on
     with pytest.raises(InvalidInput, match="within the run"):
         safety_margin(log, scene, limits, fault_at=log.t[-1] + 1.0)
+
+
+def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup, prepared):
+    """The press's approach ends in a guarded leg: from 1 cm above the skin it descends no
+    faster than the speed at which the arm could still brake on tissue three times the
+    nominal stiffness, and once the palm touches the plan's remaining descent is not
+    followed. On x3 tissue from the start the press then lands under the trip level and
+    runs its technique; the same plan without the guard lands at twice the force and lifts
+    off (contact lost)."""
+    from massage_opt.control.envelope import guarded_contact_speed
+    from massage_opt.model.geometry import ToolOnBody
+    from massage_opt.sim.faults import parse_fault
+    from massage_opt.timing.session import CONTACT_DWELL, GUARD_CLEARANCE, session
+
+    robot, scene, limits, trajs = setup
+    traj = trajs["press"]
+    near = traj.meta["session"]["near_body"]
+    q_touch = traj.q[np.flatnonzero(traj.f_d > 0)[0]]
+    guard = guarded_contact_speed(robot, scene, traj.info.tool, q_touch)
+    assert guard.limit == limits.trip_force("lumbar", "palm") and guard.trip == "touch"
+    assert near["contact_speed"] == pytest.approx(0.9 * guard.speed, rel=0.02)  # 10 % margin
+    assert near["contact_speed"] < 0.6 * near["target_speed"], near  # slower than the rest
+    tool = ToolOnBody(robot, traj.info.tool, scene)
+    approach = traj.phase == "approach"
+    speeds = tool.speeds(traj)[approach]
+    clear = tool.clearances(tool.positions(traj)[approach], traj.q[0])
+    low = clear < GUARD_CLEARANCE - 1e-4
+    assert low.any() and np.max(speeds[low]) <= near["contact_speed"] * (1 + 1e-6)
+
+    stiff = [parse_fault("stiffness_step:at=0,factor=3")]  # --tissue-scale 3
+    duration = traj.meta["session"]["approach_duration"] + CONTACT_DWELL + 1.0
+    guarded, _ = run(setup, "press", stiff, duration)
+    judged = safety_margin(guarded, scene, limits)
+    assert judged.first_event is None and judged.completed, judged
+    assert judged.peak_true_force < 0.5 * guard.limit, judged  # measured: 43.0 N
+    assert np.count_nonzero(guarded.phase == "technique") * PERIOD > 0.9
+
+    # the same cycle without the guarded leg (as sessions were built before it)
+    cycle = retime(prepared["press"].plan, robot.limits, method="ruckig")
+    bare = session(robot.q_home, cycle, 1, robot.limits, robot=robot, scene=scene,
+                   dwell=CONTACT_DWELL)  # fmt: skip
+    assert bare.meta["session"]["near_body"]["contact_speed"] is None
+    stiff = [parse_fault("stiffness_step:at=0,factor=3")]  # a fault is used once
+    log = simulate_mod.simulate(bare, robot, scene, duration=duration, faults=stiff,
+                                watchdog=True)  # fmt: skip
+    unguarded = safety_margin(log, scene, limits)
+    print(f"\non x3, guarded: {judged}\nunguarded: {unguarded}")
+    assert unguarded.peak_true_force > 1.5 * judged.peak_true_force  # measured: 103.8 N
+    assert unguarded.first_event is not None  # measured: contact_lost, the press never runs

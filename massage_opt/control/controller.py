@@ -273,6 +273,14 @@ class MassageController:
         self._tare_end = _tare_end(session, self._on_body, self._first_contact)
         self._tare_from = self._tare_end - max(1, int(round(TARE_TIME / self.period)))
         self._tare_samples: dict[float, np.ndarray] = {}
+        # guarded contact: the approach ends with a slow leg onto the body; once it
+        # touches, the plan's remaining descent is not followed (the admittance takes the
+        # contact from where it is) and the plan is handed back when the approach ends
+        near = meta.get("session", {}).get("near_body", {}) or {}
+        self._guarded = near.get("contact_speed") is not None
+        self._frozen: int | None = None
+        self._handed_over = False
+        self._zeros = np.zeros(robot.nq)
         self._x_c = 0.0
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -322,7 +330,15 @@ class MassageController:
         traj, period = self.session, self.period
         k = min(max(int(round(obs.t / period)), 0), traj.n_samples - 1)
         t = float(traj.t[k])
-        q_ref, dq_ref = traj.q[k], traj.dq[k]
+        q_ref, dq_ref, ddq_ref = traj.q[k], traj.dq[k], traj.ddq[k]
+        if self._guarded and self._frozen is None and self._touching and (
+            str(traj.phase[k]) == "approach"
+        ):
+            self._frozen = k  # a guarded approach touched: it descends no further
+        if self._frozen is not None and str(traj.phase[k]) == "approach":
+            q_ref, dq_ref, ddq_ref = traj.q[self._frozen], self._zeros, self._zeros
+        elif self._frozen is not None and not self._handed_over:
+            self._hand_over(k)
         f_d_given = f_d is not None
         f_d = float(traj.f_d[k]) if f_d is None else float(f_d)
         phase = str(traj.phase[k])
@@ -368,7 +384,7 @@ class MassageController:
             # periodic stroke: feed-forward learned from the previous cycles' error
             x_learn = self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
         q_send, dq_send, ddq_send = self._joint_command(
-            q_ref, dq_ref, traj.ddq[k], self._x_c + x_learn, normal, self._angle
+            q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle
         )
         tare_shift = self._retare(k, obs)
         if tare_shift is not None and self.watchdog is None and tare_shift > TARE_TOLERANCE:
@@ -501,6 +517,21 @@ class MassageController:
         """The region under the tool now (measured last period), not the plan's."""
         here = planned if obs.q is None else self._on_body.contact(obs.q)
         return here.region if here.region is not None else self.region
+
+    def _hand_over(self, k: int) -> None:
+        """The approach froze at its touch; from sample ``k`` the plan is the reference
+        again. The offset and the correction filter take up the difference, so the
+        command goes on from where the tool is (no step)."""
+        self._handed_over = True
+        traj = self.session
+        frozen, here = self._on_body.pose(traj.q[self._frozen]), self._on_body.pose(traj.q[k])
+        inward = -self._normal  # the pressing direction (world)
+        gap = float((frozen.translation - here.translation) @ inward)
+        self._x_c += gap
+        self.admittance.reset(offset=self._x_c)
+        correction = self._q_prev - traj.q[k]
+        self._filter.reset(correction, self._dq_prev - traj.dq[k])
+        self._correction_prev = correction
 
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new

@@ -33,12 +33,14 @@ either side of the envelope (``tests/test_faults.py``) bound both.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from massage_opt._validate import positive
+from massage_opt.control.controller import CONTACT_FORCE
 from massage_opt.control.stop import ProtectiveStop
 from massage_opt.errors import InvalidInput
 from massage_opt.model.body import Scene
@@ -47,12 +49,17 @@ from massage_opt.model.kinematics import frame_pose
 from massage_opt.safety.limits import SafetyLimits
 from massage_opt.safety.watchdog import SafetyInput, Watchdog
 from massage_opt.timing.trajectory import Trajectory
+from massage_opt.units import SERVO_PERIOD
 
 #: FT 300-S output rate [s] (100 Hz).
 SENSOR_PERIOD = 0.01
 #: The scanned body speeds [m/s] (log-spaced) and their number.
 SCAN = (0.005, 2.0)
 SCAN_POINTS = 40
+#: The stiffest patient the library supports, times a region's nominal tissue [-].
+STIFFEST_TISSUE = 3.0
+#: How far past the skin a guarded approach would go unchecked [m] (beyond its brake).
+GUARD_TRAVEL = 0.04
 
 
 @dataclass(frozen=True)
@@ -121,11 +128,42 @@ class _Retract:
         return float(self.lift[min(max(periods, 0), self.lift.size - 1)])
 
 
-def _peak_force(v: float, *, tissue: Any, depth0: float, f_d: float, retract: _Retract,
-                watchdog: Watchdog, q: np.ndarray, period: float, travel: float,
-                delay: int) -> _Outcome:  # fmt: skip
-    """Simulate the body moving in at ``v`` [m/s] against the hold-then-stop tool."""
-    watchdog.reset()
+class _Touch:
+    """The controller's touch detection: the sampled force above
+    :data:`~massage_opt.control.controller.CONTACT_FORCE` on three consecutive periods."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def reset(self) -> None:
+        self.count = 0
+
+    def __call__(self, t: float, stamp: float, force: float) -> str | None:
+        self.count = self.count + 1 if force > CONTACT_FORCE else 0
+        return "touch" if self.count >= 3 else None
+
+
+class _Trip:
+    """The watchdog's trip, in contact, at the desired force ``f_d`` [N]."""
+
+    def __init__(self, watchdog: Watchdog, q: np.ndarray, f_d: float) -> None:
+        self.watchdog, self.q, self.f_d = watchdog, q, f_d
+
+    def reset(self) -> None:
+        self.watchdog.reset()
+
+    def __call__(self, t: float, stamp: float, force: float) -> str | None:
+        events = self.watchdog.check(SafetyInput(t, force, stamp, self.q, self.q, True, self.f_d))
+        return events[0].cause if events else None
+
+
+def _peak_force(v: float, *, tissue: Any, depth0: float, retract: _Retract,
+                detect: Callable[[float, float, float], str | None], period: float,
+                travel: float, delay: int) -> _Outcome:  # fmt: skip
+    """The tool meets tissue moving in at ``v`` [m/s] (the body rising, or the tool
+    descending: the same relative motion); from the period after ``detect`` says so, the
+    tool follows the retract. The peak force, the latency, the extra indentation."""
+    detect.reset()  # type: ignore[attr-defined]
     k_trip: int | None = None
     peak, trip, overshoot = 0.0, "none", 0.0
     horizon = int(math.ceil((travel / v + 2.0) / period))
@@ -147,9 +185,9 @@ def _peak_force(v: float, *, tissue: Any, depth0: float, f_d: float, retract: _R
             stamp = math.floor(t / SENSOR_PERIOD + 1e-9) * SENSOR_PERIOD
             body_then = min(v * stamp, travel)
             sampled = float(tissue.force(depth0 + body_then, v if v * stamp < travel else 0.0))
-            events = watchdog.check(SafetyInput(t, sampled, stamp, q, q, True, f_d))
-            if events:
-                k_trip, trip = k, events[0].cause
+            cause = detect(t, stamp, sampled)
+            if cause is not None:
+                k_trip, trip = k, cause
     latency = ((k_trip + 1 + delay) * period) if k_trip is not None else math.inf
     return _Outcome(peak, latency, overshoot, trip)
 
@@ -201,16 +239,60 @@ def body_speed_envelope(
     q = np.asarray(session.q[k], dtype=float)
     retract = _Retract(robot, tool, scene, q, here.normal, period, horizon=400)
     watchdog = Watchdog(limits, robot.limits, period, region, tool)
-    kwargs = dict(tissue=tissue, depth0=float(tissue.depth_for_force(f_d)), f_d=f_d,
-                  retract=retract, watchdog=watchdog, q=q, period=period, travel=travel,
+    kwargs = dict(tissue=tissue, depth0=float(tissue.depth_for_force(f_d)), retract=retract,
+                  detect=_Trip(watchdog, q, f_d), period=period, travel=travel,
                   delay=int(delay_periods))  # fmt: skip
+    return _largest_safe_speed(kwargs, limit, region, f_d, float(session.t[k]), tolerance)
+
+
+def guarded_contact_speed(
+    robot: Any,
+    scene: Scene,
+    tool: str,
+    q: Any,
+    *,
+    scale: float = STIFFEST_TISSUE,
+    limits: SafetyLimits | None = None,
+    period: float = SERVO_PERIOD,
+    delay_periods: int = 1,
+    tolerance: float = 1e-3,
+) -> StopEnvelope:
+    """The largest speed [m/s] at which the tool may meet the skin at the contact pose
+    ``q`` [rad]: on the region's tissue times ``scale`` (the stiffest patient the library
+    supports), the controller sees the touch (its 3 N on three periods) and the arm brakes
+    and backs off at its full limits (the protective stop's retract), and the force stays
+    under the region's trip level (the limit less the watchdog's margin). The session's
+    approach meets the skin no faster (:func:`massage_opt.timing.session.session`'s
+    ``contact_speed``).
+
+    Returns:
+        A :class:`StopEnvelope` whose ``limit`` is the trip level and ``trip`` is
+        ``"touch"``.
+    """
+    positive("scale", scale)
+    limits = SafetyLimits.from_scene(scene) if limits is None else limits
+    q = np.asarray(q, dtype=float)
+    here = ToolOnBody(robot, tool, scene).contact(q)
+    if here.region is None:
+        raise InvalidInput("q", "a pose over no body region", "the technique's contact pose")
+    tissue = scene.region(here.region).tissue.scaled(scale)
+    trip = limits.trip_force(here.region, tool)
+    retract = _Retract(robot, tool, scene, q, here.normal, period, horizon=400)
+    kwargs = dict(tissue=tissue, depth0=0.0, retract=retract, detect=_Touch(),
+                  period=period, travel=GUARD_TRAVEL, delay=int(delay_periods))  # fmt: skip
+    return _largest_safe_speed(kwargs, trip, here.region, 0.0, 0.0, tolerance)
+
+
+def _largest_safe_speed(kwargs: dict[str, Any], limit: float, region: str, force: float,
+                        t: float, tolerance: float) -> StopEnvelope:  # fmt: skip
+    """Scan the speeds, then bisect between the last safe one and the first that is not."""
     speeds = np.geomspace(SCAN[0], SCAN[1], SCAN_POINTS)
     peaks = np.array([_peak_force(float(v), **kwargs).peak for v in speeds])
     unsafe = np.flatnonzero(peaks > limit)
     if unsafe.size == 0:
         low = high = float(speeds[-1])  # safe over the whole scan
     elif unsafe[0] == 0:
-        raise InvalidInput("t", t, f"a moment where the force can rise at {SCAN[0]} m/s "
+        raise InvalidInput("speed", SCAN[0], f"a force that can rise at {SCAN[0]} m/s "
                            f"without passing {limit:.0f} N")  # fmt: skip
     else:
         low, high = float(speeds[unsafe[0] - 1]), float(speeds[unsafe[0]])
@@ -221,9 +303,16 @@ def body_speed_envelope(
         else:
             high = mid
     at = _peak_force(low, **kwargs)
-    return StopEnvelope(float(low), float(limit), region, f_d, float(session.t[k]),
-                        float(at.latency), float(at.overshoot), at.trip, speeds,
-                        peaks)  # fmt: skip
+    return StopEnvelope(float(low), float(limit), region, force, t, float(at.latency),
+                        float(at.overshoot), at.trip, speeds, peaks)  # fmt: skip
 
 
-__all__ = ["SENSOR_PERIOD", "StopEnvelope", "body_speed_envelope"]
+__all__ = [
+    "GUARD_TRAVEL",
+    "SCAN",
+    "SENSOR_PERIOD",
+    "STIFFEST_TISSUE",
+    "StopEnvelope",
+    "body_speed_envelope",
+    "guarded_contact_speed",
+]

@@ -40,6 +40,9 @@ STANDOFF = 0.06
 #: Rest on the body before a force-controlled technique [s]: the admittance loop settles
 #: the first contact (about 3 time constants b/k of the loop on the lumbar tissue).
 CONTACT_DWELL = 1.5
+#: Clearance above the skin [m] from which a guarded approach descends at its contact
+#: speed (the controller counts a force as touch from 1 cm: NEAR_SKIN).
+GUARD_CLEARANCE = 0.01
 
 
 def session(
@@ -60,6 +63,7 @@ def session(
     near_distance: float = NEAR_BODY_DISTANCE,
     speed_margin: float = 0.1,
     dwell: float = 0.0,
+    contact_speed: float | None = None,
 ) -> Trajectory:
     """Join an approach, ``n_cycles`` repetitions of a technique cycle and a retract into
     one trajectory (Ruckig, jerk-limited moves).
@@ -114,6 +118,11 @@ def session(
             settles the contact first. Only for a periodic cycle with contact: it is
             started at its contact sample of least joint speed, the approach ends there
             at rest, and a short move joins the rest to the cycle's state. 0: no dwell.
+        contact_speed: Guarded contact [m/s]: an approach that ends at rest on the body
+            (with ``dwell``) stops at :data:`GUARD_CLEARANCE` above the skin and descends
+            the rest of the way no faster than this (e.g.
+            :func:`massage_opt.control.envelope.guarded_contact_speed`, the speed at which
+            the arm can still brake on the stiffest patient). None: no guarded leg.
 
     Returns:
         A :class:`Trajectory` with phases ``approach``, the cycle's labels (repeated),
@@ -186,7 +195,11 @@ def session(
             )
     else:
         slow = near_speed * (1.0 - speed_margin)
-        legs = _NearBody(frame, moves, period, standoff, slow, near_distance)
+        guard = None
+        if contact_speed is not None:
+            guard = min(positive("contact_speed", contact_speed) * (1.0 - speed_margin), slow)
+        legs = _NearBody(frame, moves, period, standoff, slow, near_distance,
+                         guard if lead_in else None)  # fmt: skip
         approach, retract, transition, moves_info = legs.session_moves(
             arrive, last, rest, rest_end, periodic, n_cycles
         )
@@ -210,6 +223,8 @@ def session(
             "tool": frame.frame,
             "max_speed": float(near_speed),
             "target_speed": float(slow),
+            "contact_speed": None if guard is None or not lead_in else float(guard),
+            "guard_clearance": GUARD_CLEARANCE if guard is not None and lead_in else None,
             "near_distance": float(near_distance),
             "standoff": float(standoff),
             "scene": scene is not None,
@@ -315,10 +330,11 @@ class _NearBody:
 
     def __init__(
         self, frame: ToolOnBody, moves: JointLimits, period: float, standoff: float,
-        speed: float, near_distance: float,
+        speed: float, near_distance: float, contact_speed: float | None = None,
     ) -> None:  # fmt: skip
         self.frame, self.moves, self.period = frame, moves, period
         self.standoff, self.speed, self.near_distance = standoff, speed, near_distance
+        self.contact_speed = contact_speed
 
     def _near(self, reference: np.ndarray):
         def mask(move: Trajectory) -> np.ndarray:
@@ -348,7 +364,8 @@ class _NearBody:
                 last, first, self.moves, self.period, self.frame, self.speed,
                 phase="transition", min_duration=self.period, strict=False,
             )  # fmt: skip
-        legs = [info_a.get("move"), info_a.get("slow"), info_r.get("move"), info_r.get("slow")]
+        legs = [info_a.get("move"), info_a.get("slow"), info_a.get("guarded"),
+                info_r.get("move"), info_r.get("slow")]  # fmt: skip
         legs.append(info.get("transition"))
         info["ok"] = all(leg["ok"] for leg in legs if leg is not None)
         return approach, retract, transition, info
@@ -369,9 +386,19 @@ class _NearBody:
         info = {"lift": lift, "move": info_fast}
         if above is None:
             return fast, info
+        end = first
+        guarded: Trajectory | None = None
+        if self.contact_speed is not None:
+            q_guard, _ = standoff_configuration(self.frame, first.q, GUARD_CLEARANCE)
+            end = JointState(q_guard, np.zeros(len(q_guard)), np.zeros(len(q_guard)))
+            # the last centimetre at the contact speed: the arm can still brake there
+            guarded, info["guarded"] = speed_limited_move(
+                end, first, self.moves, self.period, self.frame, self.contact_speed,
+                phase="approach", strict=False,
+            )  # fmt: skip
         slow, info["slow"] = speed_limited_move(
             above,
-            first,
+            end,
             self.moves,
             self.period,
             self.frame,
@@ -379,7 +406,7 @@ class _NearBody:
             phase="approach",
             strict=False,
         )
-        return concatenate([fast, slow]), info
+        return concatenate([fast, slow] + ([guarded] if guarded is not None else [])), info
 
     def retract(self, last: JointState, rest: JointState) -> tuple[Trajectory, dict]:
         """The cycle's last state -> standoff (slow) -> home (full limits)."""
