@@ -32,6 +32,13 @@ HANDS = ("alternate", "one", "together")
 #: The beat's strike corrections (:attr:`Control.correction`); the same names as the
 #: registry ``massage_opt.control.correction.CORRECTIONS``, a stage above this module.
 CORRECTION_NAMES = ("depth", "paper-eq4")
+#: The faults a problem file may inject (``[[faults]]``, :attr:`Problem.faults`); the names
+#: of the registry ``massage_opt.sim.faults.FAULTS``, a stage above this module.
+FAULT_KINDS = (
+    "body_shift", "contact_lost", "desired_force_spike", "frozen_sensor", "sensor_bias",
+    "sensor_dropout", "sensor_intermittent", "sensor_noise", "sensor_sign_flip",
+    "sensor_stuck", "stiffness_step",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -183,6 +190,10 @@ class Problem:
             apart than the single arm (its hands pass each other mid-stroke).
         timing, motion, force, constraints, solver, weights, control: see their classes.
         accept_nearest: Plan the nearest feasible motion when the request is infeasible.
+        faults: Faults to inject when the problem is simulated, from the file's
+            ``[[faults]]`` tables (``kind = "stiffness_step"``, ``at`` [s] and the fault's
+            parameters), each in the command line's spelling
+            (``"stiffness_step:at=3,factor=3"``, :func:`massage_opt.sim.faults.parse_fault`).
         hands: On a station of two arms: ``"alternate"`` (both, half a cycle apart, the
             rate combined: the beat), ``"together"`` (both in step on the ``bilateral``
             pair: a bilateral press), ``"one"`` (the arm on the target's side; the other
@@ -206,6 +217,7 @@ class Problem:
     bilateral: str = ""
     accept_nearest: bool = False
     hands: str = ""
+    faults: tuple[str, ...] = ()
     description: str = ""
     source: str = ""
 
@@ -307,6 +319,7 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
     if not isinstance(data, dict):
         raise FileFormatError(path, "a problem must be a table of keys")
     clean: dict[str, dict[str, Any]] = {section: {} for section in _SCHEMA}
+    faults: tuple[str, ...] = ()
     for key, value in data.items():
         if key in _SCHEMA and key != "":
             if not isinstance(value, dict):
@@ -317,10 +330,12 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
                     known = ", ".join(sorted(_SCHEMA[key]))
                     raise ProblemError(path, f"{key}.{sub}", "unknown key", known)
                 clean[key][sub] = _check_value(path, f"{key}.{sub}", subval, spec)
+        elif key == "faults":
+            faults = _fault_specs(path, value)
         elif key in _TOP_KEYS:
             clean[""][key] = _check_value(path, key, value, _SCHEMA[""][key])
         else:
-            known = ", ".join(sorted([*_TOP_KEYS, *(s for s in _SCHEMA if s)]))
+            known = ", ".join(sorted([*_TOP_KEYS, "faults", *(s for s in _SCHEMA if s)]))
             raise ProblemError(path, key, "unknown key", known)
     for section, keys in _REQUIRED.items():
         for key in keys:
@@ -345,10 +360,53 @@ def parse_problem(data: dict[str, Any], path: Any = "<problem>", name: str = "")
         control=Control(**clean["control"]),
         accept_nearest=top.get("accept_nearest", False),
         hands=top.get("hands", ""),
+        faults=faults,
         description=top.get("description", ""),
         source=str(path),
     )
     return validated(problem, path)
+
+
+def _fault_specs(path: Any, tables: Any) -> tuple[str, ...]:
+    """``[[faults]]`` tables -> their command-line spellings (checked: a known kind, a
+    finite onset >= 0, plain values; each fault's own parameters are checked when it is
+    built)."""
+    example = '[[faults]] tables, e.g. kind = "stiffness_step", at = 3.0, factor = 3.0'
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise ProblemError(path, "faults", "must be an array of tables", example)
+    specs = []
+    for i, table in enumerate(tables):
+        where = f"faults[{i}]"
+        kind = table.get("kind")
+        if kind not in FAULT_KINDS:
+            raise ProblemError(path, f"{where}.kind", f"unknown fault {kind!r}",
+                               "one of " + ", ".join(FAULT_KINDS))  # fmt: skip
+        parts = []
+        for key, value in table.items():
+            if key == "kind":
+                continue
+            values = value if isinstance(value, list) else [value]
+            if not values or not all(_plain(v) for v in values) or (
+                isinstance(value, list) and not all(isinstance(v, (int, float)) for v in values)
+            ):
+                raise ProblemError(path, f"{where}.{key}", f"value {value!r} not allowed",
+                                   "a finite number, a string, or a list of numbers")  # fmt: skip
+            if key == "at" and not (isinstance(value, (int, float)) and value >= 0):
+                raise ProblemError(path, f"{where}.at", f"value {value!r} not allowed",
+                                   "an onset time >= 0 [s]")  # fmt: skip
+            text = "/".join(repr(float(v)) if isinstance(v, (int, float)) else str(v)
+                            for v in values)  # fmt: skip
+            parts.append(f"{key}={text}")
+        specs.append(f"{kind}:{','.join(parts)}")
+    return tuple(specs)
+
+
+def _plain(value: Any) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return math.isfinite(value)
+    return isinstance(value, str) and value.strip() != "" and not set(value) & set(",=:/")
 
 
 def validated(problem: Problem, path: Any = None) -> Problem:

@@ -51,6 +51,12 @@ def setup(robot, scene, prepared):
     return robot, scene, SafetyLimits.from_scene(scene), trajs
 
 
+@pytest.fixture(scope="module")
+def clean_press(setup):
+    """The whole press session without a fault, under the watchdog."""
+    return run(setup, "press", [], setup[3]["press"].duration)[0]
+
+
 def run(setup, technique, faults, duration):
     robot, scene, limits, trajs = setup
     traj = trajs[technique]
@@ -279,19 +285,18 @@ def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margi
         assert out["peak_force"] < 20.0, out
 
 
-def test_a_small_drift_of_the_zero_is_re_tared_away(setup):
+def test_a_small_drift_of_the_zero_is_re_tared_away(setup, clean_press):
     """A 3 N offset from the start (within the 5 N tolerance) is the new zero after the
     approach's re-tare: the press then tracks f_d on the plate as the clean run does,
     instead of pressing 3 N harder."""
     from massage_opt.sim.faults import parse_fault
 
     drift = [parse_fault("sensor_bias:at=0,offset=0/0/-3")]
-    runs = {name: run(setup, "press", faults, PRESS_RUN)[0]
-            for name, faults in (("clean", []), ("drift", drift))}  # fmt: skip
+    runs = {"clean": clean_press, "drift": run(setup, "press", drift, PRESS_RUN)[0]}
     offsets = {}
     for name, log in runs.items():
         assert [e for e in log.events if e.get("kind") == "safety"] == [], name
-        contact = log.mask("technique") | (log.phase == "contact")
+        contact = (log.mask("technique") | (log.phase == "contact")) & (log.t < PRESS_RUN)
         offsets[name] = float(np.mean((log.plate_force - log.f_d)[contact]))
     print(f"\nplate - f_d, mean over the contact [N]: {offsets}")
     assert abs(offsets["drift"] - offsets["clean"]) < 0.5, offsets
@@ -422,3 +427,62 @@ def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup,
     print(f"\non x3, guarded: {judged}\nunguarded: {unguarded}")
     assert unguarded.peak_true_force > 1.5 * judged.peak_true_force  # measured: 103.8 N
     assert unguarded.first_event is not None  # measured: contact_lost, the press never runs
+
+
+def test_faults_from_a_problem_file(tmp_path, capsys):
+    """A problem file's ``[[faults]]`` travel with its plan to the session, and
+    ``simulate`` injects them (``pipeline.run`` and ``sim.run.simulate`` too, unless given
+    faults of their own)."""
+    import json
+
+    from massage_opt.cli import main
+    from massage_opt.problem import PROBLEMS_DIR
+
+    text = (PROBLEMS_DIR / "press.toml").read_text().replace("knots = 200", "knots = 30")
+    path = tmp_path / "press_spike.toml"
+    path.write_text(text + f'''
+[[faults]]
+kind = "desired_force_spike"
+at = {PRESS_FAULT_AT}
+duration = 0.1
+force = 250.0
+''')
+    argv = ["simulate", str(path), "--cycles", "1", "--duration", str(PRESS_RUN), "--json",
+            "--out", str(tmp_path / "run.csv")]  # fmt: skip
+    assert main(argv) == 1  # the watchdog tripped on the file's fault
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["faults"] == [f"desired_force_spike:at={PRESS_FAULT_AT},duration=0.1,"
+                                 "force=250.0"]  # fmt: skip
+    assert summary["first_event"]["cause"] == "desired_force"
+    assert summary["first_event"]["t"] == pytest.approx(PRESS_FAULT_AT, abs=PERIOD)
+
+
+def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
+    """Tissue x0.3 and x3 from the start, unknown to the controller: over the contact
+    dwell it fits the tissue's tangent stiffness (force on the measured depth), scales the
+    admittance by its ratio to the body model's and corrects the plan's indentation, so
+    the press tracks f_d on the true force within a few times the nominal error (before
+    the estimate: 1.76 N and 1.04 N RMS against 0.19 N)."""
+    from massage_opt.sim.faults import parse_fault
+
+    def tracking(log):
+        phase = log.mask("technique")
+        return float(np.sqrt(np.mean((log.true_force - log.f_d)[phase] ** 2)))
+
+    nominal = tracking(clean_press)
+    assert abs(clean_press.meta["controller"]["stiffness_ratio"] - 1.0) < 0.15
+    duration = setup[3]["press"].duration
+    out = {}
+    for scale, expected in ((0.3, 0.3 ** (1 / 1.5)), (3.0, 3.0 ** (1 / 1.5))):
+        log, _ = run(setup, "press", [parse_fault(f"stiffness_step:at=0,factor={scale}")],
+                     duration)  # fmt: skip
+        judged = safety_margin(log, setup[1], setup[2])
+        assert judged.first_event is None and judged.completed, judged
+        ratio = log.meta["controller"]["stiffness_ratio"]
+        # the tangent stiffness at the same force of a power law k x^1.5 scaled by s is
+        # s^(2/3) times: 0.45 and 2.08 (the palm's contact is not exactly the law)
+        assert 0.75 * expected < ratio < 1.25 * expected, (scale, ratio)
+        assert float(np.min(log.true_force[log.mask("technique")])) > 3.0  # no lift-off
+        out[scale] = tracking(log)
+    print(f"\ntracking RMS [N]: nominal {nominal:.2f}, {out}")
+    assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)

@@ -137,3 +137,47 @@ def test_problem_is_frozen_and_round_trips_through_toml_dict():
     assert faster.solver.knots == 40 and faster.solver.solver == "fatrop"
     with pytest.raises(ProblemError, match="solver.knots"):
         problem.with_solver(knots=1)
+
+
+def test_a_problem_file_names_its_faults(tmp_path):
+    """``[[faults]]`` tables become the command line's fault spellings, which the
+    simulation stage parses (the kinds are its registry's); a bad table is refused with
+    the key that is wrong."""
+    from massage_opt.problem import FAULT_KINDS
+    from massage_opt.sim.faults import FAULTS, parse_fault
+
+    assert set(FAULT_KINDS) == set(FAULTS)
+    base = (PROBLEMS_DIR / "press.toml").read_text()
+    path = tmp_path / "press_faults.toml"
+    path.write_text(base + '''
+[[faults]]
+kind = "stiffness_step"
+at = 3
+factor = 3.0
+region = "lumbar"
+
+[[faults]]
+kind = "body_shift"
+at = 5.0
+offset = [0.0, 0.0, 0.04]
+ramp = 0.05
+''')
+    problem = load_problem(path)
+    assert problem.faults == (
+        "stiffness_step:at=3.0,factor=3.0,region=lumbar",
+        "body_shift:at=5.0,offset=0.0/0.0/0.04,ramp=0.05",
+    )
+    step, shift = (parse_fault(spec) for spec in problem.faults)
+    assert (step.at, step.factor, step.region) == (3.0, 3.0, "lumbar")
+    assert shift.offset.tolist() == [0.0, 0.0, 0.04] and shift.ramp == 0.05
+    assert load_problem("press").faults == ()
+    for table, key in (('kind = "tickle"', "faults[0].kind"),
+                       ('kind = "stiffness_step"\nat = -1.0', "faults[0].at"),
+                       ('kind = "stiffness_step"\nfactor = true', "faults[0].factor"),
+                       ('kind = "body_shift"\noffset = ["up"]', "faults[0].offset")):  # fmt: skip
+        path.write_text(base + "\n[[faults]]\n" + table + "\n")
+        with pytest.raises(ProblemError, match=key.replace("[", r"\[").replace("]", r"\]")):
+            load_problem(path)
+    path.write_text('faults = "stiffness_step"\n' + base)  # a top-level key, not a table
+    with pytest.raises(ProblemError, match="array of tables"):
+        load_problem(path)

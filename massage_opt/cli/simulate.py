@@ -30,7 +30,7 @@ from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.sim.display import require_display
 from massage_opt.sim.faults import FAULTS, make_fault, parse_fault
-from massage_opt.sim.run import simulate
+from massage_opt.sim.run import problem_faults, simulate
 from massage_opt.sim.world import TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES
 from massage_opt.timing import Trajectory, load_trajectory
@@ -116,6 +116,11 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot()
     scene = default_scene(robot)
     source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
+    from_file = list(source.meta.get("faults", []))  # the problem file's [[faults]]
+    if from_file:
+        print(f"faults from the problem file: {', '.join(from_file)}", file=sys.stderr)
+    faults = problem_faults(source) + faults
+    specs = from_file + list(args.fault)
     end = source.duration if args.duration is None else min(args.duration, source.duration)
     with tqdm(total=end, desc="simulated", file=sys.stderr, leave=False,
               bar_format="{desc} {n:.1f} / {total:.1f} s |{bar}| [{elapsed}<{remaining}]",
@@ -145,14 +150,14 @@ def run(args: argparse.Namespace) -> int:
     safety = [e for e in log.events if e.get("kind") == "safety"]
     # margins and periods to the stop from the first --fault's onset (--tissue-scale is
     # the patient, not a fault)
-    onset = min(parse_fault(spec).at for spec in args.fault) if args.fault else None
+    onset = min(parse_fault(spec).at for spec in specs) if specs else None
     outcome = safety_margin(log, scene, fault_at=onset)
     print(outcome)
     args.summary = jsonable({
         "run_log": str(out), "technique": log.technique, "tissue": args.tissue,
         "simulated_time": log.meta.get("simulated_time"),
         "real_time_factor": log.meta.get("real_time_factor"),
-        "watchdog": not args.no_watchdog, "faults": args.fault,
+        "watchdog": not args.no_watchdog, "faults": specs,
         "tissue_scale": args.tissue_scale, "safety_events": safety,
         "first_event": safety[0] if safety else None,
         # judged on the true tissue force (the wrist log saturates at the sensor's range)

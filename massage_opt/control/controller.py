@@ -91,6 +91,11 @@ NEAR_SKIN = 0.01
 #: The re-tare averages the wrist readings over this long before the tool comes within
 #: :data:`NEAR_SKIN` of the skin in the approach [s].
 TARE_TIME = 0.2
+#: The patient's tissue is estimated from the contact dwell when the tool's depth moved at
+#: least this much [m] (a least-squares slope of force on depth needs a spread).
+ESTIMATE_SPREAD = 5e-4
+#: The estimated stiffness ratio to the body model's is kept within these [-].
+ESTIMATE_RANGE = (0.2, 5.0)
 #: A re-tare that moved the zero by less than this [N] is not applied: the approach is
 #: still decelerating there, and the payload's inertia, removed with the *planned*
 #: acceleration, leaves about 0.3 N (measured) that is not the sensor's.
@@ -281,6 +286,10 @@ class MassageController:
         self._frozen: int | None = None
         self._handed_over = False
         self._zeros = np.zeros(robot.nq)
+        # the patient's tissue, estimated over the contact dwell (force on offset)
+        self._dwell_fit: dict[float, tuple[float, float]] = {}
+        self.stiffness_ratio: float | None = None
+        self._dwell_force = 0.0
         self._x_c = 0.0
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -379,10 +388,21 @@ class MassageController:
             self._x_c *= math.exp(-period / RELEASE_TIME)
             ctrl.reset(offset=self._x_c)
             phi = 0.0
-        x_learn = 0.0
+        # (not vibrate: its hold loop follows the period-averaged force, and the module,
+        # not the arm, makes the oscillation)
+        if (phase == "contact" and self.beat is None and not self._vibration
+                and obs.wrist_stamp is not None and obs.q is not None and active):  # fmt: skip
+            # the measured tool depth along the normal (the arm lags its command)
+            here = self._on_body.contact(obs.q)
+            self._dwell_fit[float(obs.wrist_stamp)] = (-here.height * float(here.normal[2]), f_e)
+            self._dwell_force = f_d
+        elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
+            self._schedule(t)
+        x_ff = self._feed_forward(f_d) if phase == "technique" else 0.0
+        x_learn = x_ff
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
-            x_learn = self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
+            x_learn += self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
         q_send, dq_send, ddq_send = self._joint_command(
             q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle
         )
@@ -533,6 +553,42 @@ class MassageController:
         self._filter.reset(correction, self._dq_prev - traj.dq[k])
         self._correction_prev = correction
 
+    def _schedule(self, t: float) -> None:
+        """At the end of the contact dwell: the tissue's tangent stiffness from the dwell's
+        samples (least squares of force on the measured depth), as a ratio to the body
+        model's at the dwell's force; the admittance's mass and damping are scaled by it
+        (the loop's dynamics then stay those it was tuned for) and the plan's indentation
+        is corrected for it (:meth:`_feed_forward`)."""
+        x, f = (np.array(v) for v in zip(*self._dwell_fit.values(), strict=True))
+        keep = f > CONTACT_FORCE
+        if keep.sum() < 5 or np.ptp(x[keep]) < ESTIMATE_SPREAD or self.region is None:
+            self.stiffness_ratio = 1.0
+            return
+        slope = float(np.polyfit(x[keep], f[keep], 1)[0])
+        tissue = self.scene.region(self.region).tissue
+        nominal = tissue.static_stiffness(tissue.depth_for_force(self._dwell_force))
+        ratio = float(np.clip(slope / nominal, *ESTIMATE_RANGE))
+        self._dwell_fit = {}
+        self.stiffness_ratio = ratio
+        self.admittance.mass *= ratio
+        self.admittance.damping *= ratio
+        log.info("t = %.2f s: tissue %.2f x the body model's (%.0f N/mm over %.1f mm); "
+                 "admittance scaled", t, ratio, slope / 1e3, 1e3 * np.ptp(x[keep]))  # fmt: skip
+
+    def _feed_forward(self, f_d: float) -> float:
+        """The plan indents for the body model's tissue; on tissue ``r`` times as stiff
+        (tangent, at the same force) a power law needs ``1/r`` of the depth: the offset
+        [m] that corrects the plan's indentation at ``f_d`` [N] relative to the dwell's
+        (where the admittance's offset already holds the patient's)."""
+        r = self.stiffness_ratio
+        if r is None or r == 1.0 or self.region is None or f_d <= 0.0:
+            return 0.0
+        tissue = self.scene.region(self.region).tissue
+        top = tissue.force(tissue.thickness)
+        depth = tissue.depth_for_force(min(f_d, top))
+        at_dwell = tissue.depth_for_force(min(self._dwell_force, top))
+        return float((1.0 / r - 1.0) * (depth - at_dwell))
+
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new
         zero and return how far it moved [N] (None on every other period). A zero that
@@ -564,6 +620,8 @@ class MassageController:
         out: dict[str, Any] = {
             "mass": a.mass, "damping": a.damping, "sigma": a.sigma, "period": a.period,
             "mode": f"position+{self.beat.name}" if self.beat else "admittance",
+            # the patient's tissue against the body model's, from the contact dwell
+            "stiffness_ratio": self.stiffness_ratio,
         }  # fmt: skip
         if self.beat is not None:
             out["correction"] = {"name": self.beat.name, "delta_unit": self.beat.delta_unit,

@@ -288,6 +288,8 @@ def plan(
     # the controller's settings travel with the plan to the session it runs
     meta: dict[str, Any] = {"problem_file": problem.source,
                             "control": {"correction": problem.control.correction}}
+    if problem.faults:  # a test scenario's faults travel to the session too
+        meta["faults"] = list(problem.faults)
     accepted = False
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing

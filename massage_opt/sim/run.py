@@ -42,7 +42,7 @@ from massage_opt.model.robot import Robot
 from massage_opt.model.station import Station
 from massage_opt.planner.plan import PlanInfo
 from massage_opt.safety import SafetyLimits, Watchdog
-from massage_opt.sim.faults import Fault, ReferenceFault
+from massage_opt.sim.faults import Fault, ReferenceFault, parse_fault
 from massage_opt.sim.log import RunLog
 from massage_opt.sim.world import ArmHandle, ArmStep, World
 from massage_opt.timing.trajectory import Trajectory
@@ -86,7 +86,7 @@ def simulate(
     scene: Scene,
     *,
     duration: float | None = None,
-    faults: Iterable[Fault] = (),
+    faults: Iterable[Fault] | None = None,
     watchdog: Watchdog | bool | None = None,
     progress: Callable[[float, float], None] | None = None,
     controller: AdaptiveAdmittance | None = None,
@@ -107,7 +107,9 @@ def simulate(
         robot: :class:`massage_opt.model.robot.Robot`.
         scene: :class:`massage_opt.model.body.Scene`.
         duration: Stop after this much simulated time [s] (default: the whole session).
-        faults: :class:`~massage_opt.sim.faults.Fault` objects, applied every period.
+        faults: :class:`~massage_opt.sim.faults.Fault` objects, applied every period; None
+            (default): the problem file's ``[[faults]]``, which the plan carries
+            (``session.meta["faults"]``, command-line spellings), if any.
         watchdog: A :class:`~massage_opt.safety.Watchdog`; ``True`` builds one with
             the scene's ISO/TS 15066 limits for the session's tool and region. Each period
             it is given the region under the tool (the push stroke crosses from the lumbar
@@ -149,7 +151,7 @@ def simulate(
     t_end = session.duration if duration is None else min(float(duration), session.duration)
     if not t_end > 0:
         raise InvalidInput("duration", duration, "> 0 s")
-    faults = list(faults)
+    faults = problem_faults(session) if faults is None else list(faults)
     if watchdog is True:
         watchdog = Watchdog(SafetyLimits.from_scene(scene), robot.limits, period, region, frame)
     elif watchdog is False:
@@ -171,6 +173,12 @@ def simulate(
     finally:
         world.close()
     return loop.log(meta, world, wall, physics_rate, bounds, watchdog is not None)
+
+
+def problem_faults(session: Trajectory) -> list[Fault]:
+    """The faults the session's problem file asked for (``meta["faults"]``), built anew
+    (a fault keeps its state: each run needs its own)."""
+    return [parse_fault(spec) for spec in session.meta.get("faults", [])]
 
 
 def _patch(bounds: Any, patch_size: float | None) -> float:
@@ -458,5 +466,5 @@ _COLUMNS = ("t", "q", "q_command", "tool_pose", "f_d", "wrist_force", "plate_for
             "phi", "phase", "vibration", "true_force")  # fmt: skip
 
 
-__all__ = ["STATIC_PATCH", "STROKE_PATCH", "StationRun", "combine_logs", "simulate",
-           "simulate_station", "tissue_bounds"]  # fmt: skip
+__all__ = ["STATIC_PATCH", "STROKE_PATCH", "StationRun", "combine_logs", "problem_faults",
+           "simulate", "simulate_station", "tissue_bounds"]  # fmt: skip
