@@ -46,6 +46,7 @@ trips it before the tool touches.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections import deque
@@ -166,7 +167,9 @@ class MassageController:
         scene: The body model (surface, normals, regions).
         payload_mass: Mass below the wrist sensor [kg] (the F/T driver's payload setting).
         admittance: The adaptive admittance (default: :class:`AdaptiveAdmittance` at the
-            session's period).
+            session's period); the controller works on a copy, whose mass and damping it
+            scales by the patient's fitted stiffness ratio after the contact dwell
+            (:attr:`stiffness_ratio`, press only).
         watchdog: Optional :class:`~massage_opt.safety.Watchdog` screening every
             command; its trip starts the protective stop.
         learn: Add the cycle-to-cycle learned feed-forward (default on for push: a stroke
@@ -215,7 +218,10 @@ class MassageController:
         self.watchdog = watchdog
         self.vibration_amplitude = (VIBRATION_AMPLITUDE if vibration_amplitude is None
                                     else float(vibration_amplitude))  # fmt: skip
-        self.admittance = admittance or AdaptiveAdmittance(period=self.period)
+        # a copy: the controller schedules its gains on the patient (_schedule), and a
+        # caller's admittance must come out of a run as it went in
+        self.admittance = (copy.copy(admittance) if admittance is not None
+                           else AdaptiveAdmittance(period=self.period))  # fmt: skip
         self.admittance.reset()
         a = self.admittance
         self._hold = AdaptiveAdmittance(4.0 * a.mass, 4.0 * a.damping, 0.0, self.period)
@@ -633,7 +639,9 @@ class MassageController:
 def _tare_end(session: Trajectory, on_body: ToolOnBody, first_contact: int) -> int:
     """The approach sample at which the planned tool comes within :data:`NEAR_SKIN` of
     the skin before the first contact (the session's length if it never does)."""
-    k = min(first_contact, session.n_samples)
+    if first_contact >= session.n_samples:
+        return session.n_samples
+    k = first_contact
     while k > 0:
         here = on_body.contact(session.q[k - 1])
         if here.height * float(here.normal[2]) >= NEAR_SKIN:
