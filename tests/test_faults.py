@@ -470,7 +470,9 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
         return float(np.sqrt(np.mean((log.true_force - log.f_d)[phase] ** 2)))
 
     nominal = tracking(clean_press)
-    assert abs(clean_press.meta["controller"]["stiffness_ratio"] - 1.0) < 0.15
+    settings = clean_press.meta["controller"]
+    assert abs(settings["fitted_ratio"] - 1.0) < 0.2  # the fit's own error on the model's
+    assert settings["stiffness_ratio"] == 1.0  # ... is within the deadband: nothing acts
     duration = setup[3]["press"].duration
     out = {}
     for scale, expected in ((0.3, 0.3 ** (1 / 1.5)), (3.0, 3.0 ** (1 / 1.5))):

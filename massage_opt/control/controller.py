@@ -97,6 +97,10 @@ TARE_TIME = 0.2
 ESTIMATE_SPREAD = 5e-4
 #: The estimated stiffness ratio to the body model's is kept within these [-].
 ESTIMATE_RANGE = (0.2, 5.0)
+#: A fitted ratio within this factor of 1 is the fit's own error, not another patient, and
+#: changes nothing [-]: on the nominal tissue the fit reads 0.86 (the shipped 200-knot
+#: press) to 1.01 (30 knots), and acting on 0.86 costs the press 1.2 N of tracking.
+ESTIMATE_DEADBAND = 1.5
 #: A re-tare that moved the zero by less than this [N] is not applied: the approach is
 #: still decelerating there, and the payload's inertia, removed with the *planned*
 #: acceleration, leaves about 0.3 N (measured) that is not the sensor's.
@@ -294,7 +298,8 @@ class MassageController:
         self._zeros = np.zeros(robot.nq)
         # the patient's tissue, estimated over the contact dwell (force on offset)
         self._dwell_fit: dict[float, tuple[float, float]] = {}
-        self.stiffness_ratio: float | None = None
+        self.stiffness_ratio: float | None = None  # what the controller acts on
+        self.fitted_ratio: float | None = None  # what the dwell's fit read
         self._dwell_force = 0.0
         self._x_c = 0.0
         self._angle = 0.0
@@ -575,6 +580,10 @@ class MassageController:
         nominal = tissue.static_stiffness(tissue.depth_for_force(self._dwell_force))
         ratio = float(np.clip(slope / nominal, *ESTIMATE_RANGE))
         self._dwell_fit = {}
+        self.fitted_ratio = ratio
+        if 1.0 / ESTIMATE_DEADBAND < ratio < ESTIMATE_DEADBAND:
+            self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
+            return
         self.stiffness_ratio = ratio
         self.admittance.mass *= ratio
         self.admittance.damping *= ratio
@@ -628,6 +637,7 @@ class MassageController:
             "mode": f"position+{self.beat.name}" if self.beat else "admittance",
             # the patient's tissue against the body model's, from the contact dwell
             "stiffness_ratio": self.stiffness_ratio,
+            "fitted_ratio": self.fitted_ratio,
         }  # fmt: skip
         if self.beat is not None:
             out["correction"] = {"name": self.beat.name, "delta_unit": self.beat.delta_unit,
