@@ -247,9 +247,11 @@ def test_vibrate_holds_on_the_point_and_vibrates_with_the_envelope(runs):
     feats = features(log.plate_force, log.rate, mask=settled)
     assert feats.frequency == pytest.approx(7.49, rel=0.02)
     assert feats.kurtosis > -1.0  # modulated (the fitted profile: -0.08)
-    # switching off fades the head out: no knock on the wrist channel
-    m = (log.t > off[0] - 0.05) & (log.t < off[0] + 0.25)
-    assert np.abs(log.wrist_force[m] - log.plate_force[m]).max() < 4.0  # [N]
+    # switching on fades the head in and switching off fades it out: no knock on the
+    # wrist channel either way (a start at full stroke read 17 N off in one sample)
+    for at in (on[0]["t"], off[0]):
+        m = (log.t > at - 0.05) & (log.t < at + 0.25)
+        assert np.abs(log.wrist_force[m] - log.plate_force[m]).max() < 4.0, at  # [N]
 
 
 def test_beat_runs_in_position_mode_with_strike_correction(runs):

@@ -13,10 +13,12 @@ mannequin's soft tissue on its table, each arm's wrist F/T sensor and the force 
 * Each arm's link masses are scaled to the Zu7's 22 kg (the description's inertials sum to
   about 92 kg, docs/facts.md#zu7-arm), and its joint servos are stiff.
 * The hand's ``vibration_joint`` is driven as a joint: :meth:`ArmHandle.vibrate` switches a
-  sinusoid of the given frequency and amplitude on or off. Switching off fades the
-  amplitude out over one vibration period (a real motor coasts down): a joint target that
-  jumps from ``A sin(wt)`` to 0 in one physics step knocks the head into the tissue and
-  reads as a single ~90 N wrist sample.
+  sinusoid of the given frequency and amplitude on or off. Switching on fades the
+  amplitude in over one vibration period, and switching off fades it out (a real motor
+  spins up and coasts down): a joint target that jumps from ``A sin(wt)`` to 0 in one
+  physics step knocks the head into the tissue and reads as a single ~90 N wrist sample,
+  and one that starts at full amplitude starts at the full head speed ``A w`` (a single
+  wrist sample 17 N off at the press-like vibrate's start).
 * The tissue (:class:`massage_opt.sim.tissue.TissueLayer`) covers ``tissue_bounds``;
   there is no other collision geometry on the patient side (the table is drawn only). The
   force plate under it reads the sum of every hand's force.
@@ -248,6 +250,7 @@ class ArmHandle:
         self._vib_amp_from, self._vib_amp_t0 = VIBRATION_AMPLITUDE, -math.inf
         self._vib_t0 = 0.0
         self._vib_off_at: float | None = None  # start of the fade-out [s] (None: no fade)
+        self._vib_on_at = -math.inf  # start of the fade-in [s]
 
     def __repr__(self) -> str:
         return f"ArmHandle({self.name!r}, {self.robot.name!r}, body={self.body})"
@@ -376,8 +379,12 @@ class ArmHandle:
             self._vib_amp_t0 = t
             self._vib_amplitude = a
         if on and not self._vib_on:
-            if self._vib_off_at is None or self._fade(t) <= 0.0:
+            level = self._fade(t)
+            if self._vib_off_at is None or level <= 0.0:
                 self._vib_t0 = t  # a fresh start (a fade in progress keeps its phase)
+            # fade in from the level the head is at (0, or part-way through a fade-out)
+            s0 = math.acos(1.0 - 2.0 * min(max(level, 0.0), 1.0)) / math.pi
+            self._vib_on_at = t - s0 / self._vib_frequency
             self._vib_off_at = None
         elif not on and self._vib_on:
             self._vib_off_at = t  # fade out over one vibration period
@@ -390,10 +397,12 @@ class ArmHandle:
         return self._vib_on
 
     def _fade(self, t: float) -> float:
-        """Amplitude factor [-] of the vibration at time ``t`` [s]: 1 while on, a raised
-        cosine from 1 to 0 over one vibration period after switch-off, then 0."""
+        """Amplitude factor [-] of the vibration at time ``t`` [s]: a raised cosine from 0
+        to 1 over one vibration period after switch-on, then 1; from 1 to 0 over one
+        period after switch-off, then 0."""
         if self._vib_on:
-            return 1.0
+            s = (t - self._vib_on_at) * self._vib_frequency
+            return 0.5 * (1.0 - math.cos(math.pi * s)) if s < 1.0 else 1.0
         if self._vib_off_at is None:
             return 0.0
         s = (t - self._vib_off_at) * self._vib_frequency
@@ -424,6 +433,10 @@ class ArmHandle:
             assert self._vib_off_at is not None  # off with fade > 0: fading out since then
             s = (t - self._vib_off_at) * self._vib_frequency
             dfade = -0.5 * math.pi * self._vib_frequency * math.sin(math.pi * s)
+            rate += dfade * a * math.sin(w * tv)
+        elif (t - self._vib_on_at) * self._vib_frequency < 1.0:  # fading in
+            s = (t - self._vib_on_at) * self._vib_frequency
+            dfade = 0.5 * math.pi * self._vib_frequency * math.sin(math.pi * s)
             rate += dfade * a * math.sin(w * tv)
         return target, rate
 
