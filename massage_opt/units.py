@@ -8,4 +8,7 @@ SERVO_PERIOD = 0.008
 #: the reduced speed of ISO 10218-1:2011 §5.6 (docs/facts.md#safety-limits).
 NEAR_BODY_SPEED = 0.25
 
-__all__ = ["NEAR_BODY_SPEED", "SERVO_PERIOD"]
+#: The Robotiq FT 300-S wrist sensor's stream output rate [Hz] (docs/facts.md#ft-300-s-sensor).
+FT300_RATE = 100.0
+
+__all__ = ["FT300_RATE", "NEAR_BODY_SPEED", "SERVO_PERIOD"]

@@ -110,16 +110,17 @@ def run(args: argparse.Namespace) -> int:
         cycles_needed(1.0, args.cycles)  # a bad count fails before any planning
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InvalidInput("--duration", args.duration, "a simulated time > 0 s")
-    faults = [parse_fault(spec) for spec in args.fault]  # a bad spec fails before planning
-    if args.tissue_scale is not None:
-        faults.insert(0, make_fault("stiffness_step", 0.0, factor=args.tissue_scale))
+    cli_faults = [parse_fault(spec) for spec in args.fault]  # a bad spec fails here
+    tissue_scale = ([] if args.tissue_scale is None else
+                    [make_fault("stiffness_step", 0.0, factor=args.tissue_scale)])  # fmt: skip
     robot = load_robot()
     scene = default_scene(robot)
     source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
     from_file = list(source.meta.get("faults", []))  # the problem file's [[faults]]
     if from_file:
         print(f"faults from the problem file: {', '.join(from_file)}", file=sys.stderr)
-    faults = problem_faults(source) + faults
+    injected = problem_faults(source) + cli_faults  # what --json judges the margin from
+    faults = tissue_scale + injected
     specs = from_file + list(args.fault)
     end = source.duration if args.duration is None else min(args.duration, source.duration)
     with tqdm(total=end, desc="simulated", file=sys.stderr, leave=False,
@@ -150,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     safety = [e for e in log.events if e.get("kind") == "safety"]
     # margins and periods to the stop from the first --fault's onset (--tissue-scale is
     # the patient, not a fault)
-    onset = min(parse_fault(spec).at for spec in specs) if specs else None
+    onset = min(f.at for f in injected) if injected else None
     outcome = safety_margin(log, scene, fault_at=onset)
     print(outcome)
     args.summary = jsonable({

@@ -301,6 +301,8 @@ class MassageController:
         self.stiffness_ratio: float | None = None  # what the controller acts on
         self.fitted_ratio: float | None = None  # what the dwell's fit read
         self._dwell_force = 0.0
+        self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
+        self._depth_of: Any = None  # force [N] -> the body model's depth [m], once fitted
         self._x_c = 0.0
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -581,6 +583,9 @@ class MassageController:
         ratio = float(np.clip(slope / nominal, *ESTIMATE_RANGE))
         self._dwell_fit = {}
         self.fitted_ratio = ratio
+        top = tissue.force(tissue.thickness)
+        self._depth_of = lambda f: float(tissue.depth_for_force(min(f, top)))
+        self._dwell_depth = self._depth_of(self._dwell_force)
         if 1.0 / ESTIMATE_DEADBAND < ratio < ESTIMATE_DEADBAND:
             self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
             return
@@ -596,13 +601,9 @@ class MassageController:
         [m] that corrects the plan's indentation at ``f_d`` [N] relative to the dwell's
         (where the admittance's offset already holds the patient's)."""
         r = self.stiffness_ratio
-        if r is None or r == 1.0 or self.region is None or f_d <= 0.0:
+        if r is None or r == 1.0 or f_d <= 0.0:
             return 0.0
-        tissue = self.scene.region(self.region).tissue
-        top = tissue.force(tissue.thickness)
-        depth = tissue.depth_for_force(min(f_d, top))
-        at_dwell = tissue.depth_for_force(min(self._dwell_force, top))
-        return float((1.0 / r - 1.0) * (depth - at_dwell))
+        return (1.0 / r - 1.0) * (self._depth_of(f_d) - self._dwell_depth)
 
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new

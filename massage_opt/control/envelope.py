@@ -49,10 +49,10 @@ from massage_opt.model.kinematics import frame_pose
 from massage_opt.safety.limits import SafetyLimits
 from massage_opt.safety.watchdog import SafetyInput, Watchdog
 from massage_opt.timing.trajectory import Trajectory
-from massage_opt.units import SERVO_PERIOD
+from massage_opt.units import FT300_RATE, SERVO_PERIOD
 
-#: FT 300-S output rate [s] (100 Hz).
-SENSOR_PERIOD = 0.01
+#: FT 300-S sample period [s].
+SENSOR_PERIOD = 1.0 / FT300_RATE
 #: The scanned body speeds [m/s] (log-spaced) and their number.
 SCAN = (0.005, 2.0)
 SCAN_POINTS = 40

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from massage_opt._validate import positive
+from massage_opt.units import FT300_RATE
 
-FT300_RATE = 100.0  # [Hz] stream output (docs/facts.md#ft-300-s-sensor)
 FT300_NOISE = 0.1  # [N] signal noise
 FT300_RANGE = 300.0  # [N] per axis
 FT300_RESOLUTION = 0.01  # [N]
