@@ -285,6 +285,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
 _REQUIRED = {"": ("technique",), "tool": ("frame",), "target": ("name",),
              "timing": ("frequency",), "force": ("mean",)}  # fmt: skip
 _TOP_KEYS = ("name", "technique", "description", "accept_nearest", "hands")
+#: The schema's sections that are a Problem attribute of the same name.
+_SECTIONS = ("timing", "motion", "force", "constraints", "solver", "weights", "control")
 
 
 def _allowed(kind: type, lo: Any, hi: Any, choices: Any) -> str:
@@ -412,14 +414,14 @@ def _plain(value: Any) -> bool:
 def validated(problem: Problem, path: Any = None) -> Problem:
     """Cross-field checks that a single key's range cannot express; returns ``problem``."""
     path = path if path is not None else (problem.source or "<problem>")
-    for key, value, spec in (
-        ("solver.solver", problem.solver.solver, _SCHEMA["solver"]["solver"]),
-        ("solver.knots", problem.solver.knots, _SCHEMA["solver"]["knots"]),
-        ("solver.max_iter", problem.solver.max_iter, _SCHEMA["solver"]["max_iter"]),
-        ("solver.tolerance", problem.solver.tolerance, _SCHEMA["solver"]["tolerance"]),
-        ("control.correction", problem.control.correction, _SCHEMA["control"]["correction"]),
-    ):
-        _check_value(path, key, value, spec)
+    # every key's range again: a Problem changed in code (with_solver, a replan's request)
+    # must hold what a file must
+    for section in _SECTIONS:
+        values = getattr(problem, section)
+        for key, spec in _SCHEMA[section].items():
+            value = getattr(values, key)
+            if value is not None:  # an optional key left out (force.peak)
+                _check_value(path, f"{section}.{key}", value, spec)
     if problem.force.peak is not None and problem.force.mean > problem.force.peak:
         raise ProblemError(
             path, "force.mean", f"{problem.force.mean} exceeds force.peak", "mean <= peak"

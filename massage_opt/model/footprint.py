@@ -41,7 +41,7 @@ def sag(scene, tool: str, x, y) -> np.ndarray:
         return np.zeros(x.shape)
     flat_x, flat_y = x.ravel(), y.ravel()
     z0 = scene.surface_height(flat_x, flat_y)
-    n = np.stack([scene.surface_normal(a, b) for a, b in zip(flat_x, flat_y, strict=True)])
+    n = np.asarray(scene.surface_normal(flat_x, flat_y)).reshape(-1, 3)
     # an orthonormal basis of each tangent plane
     e1 = np.cross(n, [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)

@@ -55,6 +55,23 @@ def frame_pose(robot: Robot, q, frame: str) -> pin.SE3:
     return pin.SE3(robot.data.oMf[fid])
 
 
+def frame_placements(robot: Robot, qs, frames: tuple[str, ...]) -> np.ndarray:
+    """Homogeneous poses (K, F, 4, 4) of ``frames`` in the base frame at each row of ``qs``
+    (K, nq) [rad]: one forward kinematics per sample for all the frames (a finely sampled
+    check needs thousands). Raises :class:`UnknownFrame` or :class:`ConfigurationError`."""
+    ids = [frame_id(robot, f) for f in frames]
+    qs = np.asarray(qs, dtype=float)
+    if qs.ndim != 2:
+        raise ConfigurationError("qs", qs.shape, f"(K, {robot.nq}) joint positions [rad]")
+    model, data = robot.model, robot.data
+    out = np.empty((len(qs), len(ids), 4, 4))
+    for i, q in enumerate(qs):
+        pin.forwardKinematics(model, data, check_configuration(robot, q))
+        for j, fid in enumerate(ids):
+            out[i, j] = pin.updateFramePlacement(model, data, fid).homogeneous
+    return out
+
+
 def frame_jacobian(robot: Robot, q, frame: str) -> np.ndarray:
     """Jacobian (6, nq) of ``frame`` at ``q`` [rad], LOCAL_WORLD_ALIGNED: rows 0-2 the
     velocity of the frame origin [m/s per rad/s], rows 3-5 the angular velocity [rad/s per

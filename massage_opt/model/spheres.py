@@ -120,12 +120,28 @@ class SphereCover:
 
     def centers(self, q: np.ndarray) -> np.ndarray:
         """World centres (M, 3) [m] at ``q`` [rad] (Pinocchio forward kinematics)."""
-        q = finite_array("q", q, (self.robot.nq,))
-        pin.framesForwardKinematics(self.robot.model, self._data, q)
-        out = np.empty_like(self._local)
-        for f, rows in self._rows.items():
-            world = self.base * self._data.oMf[f]
-            out[rows] = self._local[rows] @ world.rotation.T + world.translation
+        return self.centers_along(finite_array("q", q, (self.robot.nq,))[None, :])[0]
+
+    def centers_along(self, qs: np.ndarray) -> np.ndarray:
+        """World centres (K, M, 3) [m] at each row of ``qs`` (K, nq) [rad]: the frames'
+        placements gathered per sample, the spheres moved in one product (a finely
+        sampled check calls this on thousands of samples)."""
+        qs = finite_array("qs", qs)
+        if qs.ndim != 2 or qs.shape[1] != self.robot.nq:
+            raise InvalidInput("qs", qs.shape, f"(K, {self.robot.nq}) joint positions [rad]")
+        model, data = self.robot.model, self._data
+        frames = list(self._rows)
+        placements = np.empty((len(qs), len(frames), 4, 4))
+        for i, q in enumerate(qs):
+            pin.forwardKinematics(model, data, q)
+            for j, f in enumerate(frames):
+                placements[i, j] = pin.updateFramePlacement(model, data, f).homogeneous
+        world = self.base.homogeneous @ placements  # (K, F, 4, 4)
+        out = np.empty((len(qs), len(self._local), 3))
+        for j, f in enumerate(frames):
+            rows = self._rows[f]
+            out[:, rows] = (np.einsum("kab,mb->kma", world[:, j, :3, :3], self._local[rows])
+                            + world[:, j, None, :3, 3])  # fmt: skip
         return out
 
     def casadi_centers(self) -> ca.Function:

@@ -123,6 +123,15 @@ class OCP:
     free: dict[str, Any] = field(default_factory=dict)
     template_held: bool = False
     _solver_set: str = field(default="", repr=False)
+    #: X_0, U_0, X_1, ..., X_N as one vector: set and read in one call each (an Opti call
+    #: per variable costs about 0.5 ms, 0.2 s a solve at 200 knots)
+    decision: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.decision is None:
+            parts = [v for x, u in zip(self.X, [*self.U, None], strict=True)
+                     for v in (x, u) if v is not None]  # fmt: skip
+            self.decision = ca.vertcat(*parts)
 
     @property
     def n(self) -> int:
@@ -173,6 +182,30 @@ class OCP:
         for name, value in values.items():
             if name in self.params:
                 self.opti.set_value(self.params[name], value)
+
+    def retarget(self, problem: Problem) -> None:
+        """Take ``problem``'s request into the parameters: its period, stroke, force level
+        and target (the template is rebuilt, in NumPy; nothing of the solver is). Its
+        structure must be this OCP's (technique, tool, profile); what the build chose from
+        the first request stays: the posture the cost centres on and the links the
+        clearance constraint watches, both from the first template's path (the plan is
+        checked on every sample after the solve).
+
+        Raises:
+            InvalidInput: ``problem`` is another technique or tool.
+        """
+        if problem.technique != self.problem.technique or problem.tool != self.problem.tool:
+            raise InvalidInput(
+                "problem", f"{problem.technique} with {problem.tool}",
+                f"a {self.problem.technique} with the {self.problem.tool} (this OCP's); "
+                "build another OCP for another technique or tool",
+            )  # fmt: skip
+        if self.objective != "fit":
+            raise InvalidInput("objective", self.objective, "a fit OCP ('fit') to retarget")
+        self.problem = problem
+        self.template = Template(problem, self.scene, self.template.profile, None, None,
+                                 self.knots)  # fmt: skip
+        self._write_parameters()
 
     def hold_template(self, held: bool = True) -> None:
         """Hold the template hard (sigma <= 1) in the fit, for a request known to be

@@ -365,19 +365,21 @@ class LinkClearance(Constraint):
             opti.subject_to(gap >= (self._r[i] + least) / self.COS_SLOPE)
 
     def margins(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(table margins, body margins) [m] of the listed spheres at ``q`` (>= 0: kept)."""
-        c, r = self.cover.centers(q), self._r
-        t, b = self.table, self.body
-        table = c[t, 2] - r[t] - self.scene.table_height - self.minimum
-        gap = c[b, 2] - self.scene.surface_height(c[b, 0], c[b, 1])
-        return table, gap - (r[b] + self.minimum) / self.COS_SLOPE
+        """(table margins, body margins) [m] of the listed spheres at ``q`` (>= 0: kept);
+        for samples ``q`` (K, n), arrays (K, ...)."""
+        q = np.asarray(q, dtype=float)
+        c = self.cover.centers_along(np.atleast_2d(q))
+        r, t, b = self._r, self.table, self.body
+        table = c[:, t, 2] - r[t] - self.scene.table_height - self.minimum
+        gap = c[:, b, 2] - self.scene.surface_height(c[:, b, 0], c[:, b, 1])
+        body = gap - (r[b] + self.minimum) / self.COS_SLOPE
+        return (table, body) if q.ndim == 2 else (table[0], body[0])
 
     def violation(self, samples: Samples) -> float:
         worst = 0.0
-        for q in samples.q:
-            for m in self.margins(q):
-                if m.size:
-                    worst = max(worst, float(-m.min()))
+        for m in self.margins(samples.q):
+            if m.size:
+                worst = max(worst, float(-m.min()))
         return worst
 
 

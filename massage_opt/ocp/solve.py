@@ -13,7 +13,7 @@ import numpy as np
 
 from massage_opt.errors import SolverFailure
 from massage_opt.model.geometry import ToolOnBody
-from massage_opt.model.kinematics import frame_jacobian, frame_pose
+from massage_opt.model.kinematics import frame_jacobian, frame_placements
 from massage_opt.ocp.build import OCP, initial_guess
 from massage_opt.ocp.constraints import (
     Samples,
@@ -113,11 +113,10 @@ def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> N
         sigma = 0.05  # the IK guess follows the template closely
     if ocp.objective != "fit":
         sigma = min(sigma, 1.0)  # the feasibility OCPs hold the template hard
-    for k in range(N + 1):
-        x0 = np.concatenate([q[k], dq[k], ddq[k], q[0], dq[0], ddq[0], [sigma]])
-        opti.set_initial(ocp.X[k], x0)
-        if k < N:
-            opti.set_initial(ocp.U[k], jerk[k])
+    start = np.concatenate([q[0], dq[0], ddq[0]])
+    states = np.hstack([q, dq, ddq, np.tile(start, (N + 1, 1)), np.full((N + 1, 1), sigma)])
+    stages = np.hstack([states[:-1], np.asarray(jerk)[:N]])  # x_k then u_k
+    opti.set_initial(ocp.decision, np.concatenate([stages.ravel(), states[-1]]))
     if "h" in ocp.free:
         opti.set_initial(ocp.free["h"], ocp.period / N)
     if "amplitude" in ocp.free:
@@ -189,8 +188,11 @@ def read_solution(ocp: OCP, values: Any, stats: dict[str, Any], solve_time: floa
             N * float(values(h)) if h is not None else ocp.period,
             float(values(a)) if a is not None else ocp.template.amplitude,
         )
-    Xv = np.array([np.asarray(values(x)).ravel() for x in ocp.X])
-    Uv = np.array([np.asarray(values(u)).ravel() for u in ocp.U])
+    flat = np.asarray(values(ocp.decision)).ravel()
+    nx = 6 * n + 1
+    stages = flat[: N * (nx + n)].reshape(N, nx + n)
+    Xv = np.vstack([stages[:, :nx], flat[N * (nx + n):]])
+    Uv = stages[:, nx:]
     try:
         cost = float(values(ocp.cost_expr))
         lam = np.asarray(values(opti.lam_g)).ravel()
@@ -247,15 +249,13 @@ def sample_solution(sol: OCPSolution, refine: int = 8) -> tuple[np.ndarray, ...]
 
 def check_solution(ocp: OCP, sol: OCPSolution, refine: int = 8) -> dict[str, float]:
     """Independent check: sample the solution ``refine`` times per interval, evaluate the
-    tool and flange with Pinocchio (``kinematics.frame_pose``) and every constraint's
+    tool and flange with Pinocchio (``kinematics.frame_placements``) and every constraint's
     violation; store them in ``sol.violations`` / ``sol.max_violation`` and return them."""
     t, q, dq, ddq, jerk = sample_solution(sol, refine)
-    base = ocp.scene.robot_base
     robot, tool = ocp.robot, ocp.problem.tool
-    poses = [base * frame_pose(robot, qi, tool) for qi in q]
-    flange = np.array([(base * frame_pose(robot, qi, robot.flange_frame)).translation for qi in q])
-    p = np.array([m.translation for m in poses])
-    R = np.array([m.rotation for m in poses])
+    frames = frame_placements(robot, q, (tool, robot.flange_frame))
+    world = ocp.scene.robot_base.homogeneous @ frames
+    p, R, flange = world[:, 0, :3, 3], world[:, 0, :3, :3], world[:, 1, :3, 3]
     # the tool speed only where a constraint bounds it (a Jacobian per sample)
     speed = np.zeros(len(t))
     if any(isinstance(con, ToolSpeedNearBody) for con in ocp.constraints):

@@ -201,6 +201,7 @@ class Template:
         self.kind = get_technique(problem.technique)
         self.force = self._force()
         self._depth_series: np.ndarray | None = None
+        self._limits: dict[str, float] = {}  # region -> its depth limit [m]
 
     # ---- force -------------------------------------------------------------------------
     def _force(self) -> CycleForce:
@@ -278,7 +279,7 @@ class Template:
         """Press: on the normal through the target, at the indentation for f_d(t)."""
         p0, n0 = np.asarray(self.target.position), np.asarray(self.target.normal)
         tissue = self.region.tissue
-        depth = self._band_limited(tt, lambda x, y, f: self._depth_at(x, y, f, tissue))
+        depth = self._band_limited(tt, lambda x, y, f: self._depths(x, y, f, tissue))
         depth = depth - self._sag(p0[0], p0[1])
         return p0 - n0 * depth[:, None], np.tile(-n0, (len(tt), 1))
 
@@ -287,7 +288,7 @@ class Template:
         x, y = self._stroke_xy(tt)
         skin = np.stack([x, y, self.scene.surface_height(x, y)], axis=1)
         normal = self.scene.surface_normal(x, y)
-        depth = self._band_limited(tt, self._depth_at)  # no sag: see _SAGGED
+        depth = self._band_limited(tt, self._depths)  # no sag: see _SAGGED
         return skin - normal * depth[:, None], -normal
 
     def _hold(self, tt: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -335,7 +336,7 @@ class Template:
     def _sweep_symbolic(self, tt: np.ndarray, s: np.ndarray, A: Any) -> tuple[list, list]:
         p0 = np.asarray(self.target.position)
         axis = np.asarray(self.scene.body_axis, dtype=float)
-        depth = self._band_limited(tt, self._depth_at)
+        depth = self._band_limited(tt, self._depths)
         cols_p, cols_z = [], []
         for sk, dk in zip(s, depth, strict=True):
             sweep = A * math.sin(2.0 * math.pi * sk)
@@ -348,9 +349,22 @@ class Template:
             cols_z.append(-normal)
         return cols_p, cols_z
 
-    def _depth_at(self, x: float, y: float, force: float, tissue: Any = None) -> float:
-        tissue = tissue or self._region_at(x, y).tissue
-        return float(tissue.depth_for_force(min(force, tissue.force(tissue.thickness))))
+    def _depths(self, x: np.ndarray, y: np.ndarray, force: np.ndarray,
+                tissue: Any = None) -> np.ndarray:  # fmt: skip
+        """Static indentations [m] for ``force`` [N] at skin points (x, y) [m] (arrays),
+        each capped at its tissue's thickness: the tissue of the region there, or
+        ``tissue`` for all."""
+        x, y, force = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, force)))
+        if tissue is not None:
+            laws = {"": (tissue, np.ones(x.shape, dtype=bool))}
+        else:
+            points = zip(x.ravel(), y.ravel(), strict=True)
+            names = np.array([self._region_at(a, b).name for a, b in points]).reshape(x.shape)
+            laws = {r: (self.scene.region(r).tissue, names == r) for r in set(names.ravel())}
+        out = np.empty(x.shape)
+        for law, mask in laws.values():
+            out[mask] = law.depth_for_force(np.minimum(force[mask], law.force(law.thickness)))
+        return out
 
     def _stroke_xy(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p0 = np.asarray(self.target.position)
@@ -369,7 +383,7 @@ class Template:
             grid = np.arange(_GRID) / _GRID * self.period
             x, y = self._stroke_xy(grid)
             f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
-            d = np.array([depth_of(xi, yi, fi) for xi, yi, fi in zip(x, y, f, strict=True)])
+            d = depth_of(x, y, f)
             self._depth_series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
         return np.maximum(_fourier(self._depth_series, self.period, tt), 0.0)
 
@@ -381,8 +395,12 @@ class Template:
 
     def _depth_limit(self, x: float, y: float) -> float:
         region = self._region_at(x, y)
-        tissue = region.tissue
-        return float(tissue.depth_for_force(min(region.max_force, tissue.force(tissue.thickness))))
+        if region.name not in self._limits:  # a region's, so once per region
+            tissue = region.tissue
+            self._limits[region.name] = float(
+                tissue.depth_for_force(min(region.max_force, tissue.force(tissue.thickness)))
+            )
+        return self._limits[region.name]
 
     def describe(self) -> dict[str, float]:
         """The request this template encodes (for errors and plan metadata)."""

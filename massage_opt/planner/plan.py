@@ -26,7 +26,7 @@ import numpy as np
 from massage_opt._io import jsonable, write_text_atomic
 from massage_opt.errors import InfeasibleTechnique, InvalidInput, SolverFailure
 from massage_opt.model.body import default_scene
-from massage_opt.model.kinematics import frame_pose
+from massage_opt.model.kinematics import frame_placements
 from massage_opt.model.robot import load_robot
 from massage_opt.ocp import OCP, OCPSolution, build_ocp, solve_ocp
 from massage_opt.ocp.template import CycleForce, TemplateSample
@@ -285,11 +285,7 @@ def plan(
     ocp = build_ocp(problem, robot, scene, profile, knots=knots, solver=solver, **speed)
     sol = solve_ocp(ocp, warm_start=warm_start)
     requested = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
-    # the controller's settings travel with the plan to the session it runs
-    meta: dict[str, Any] = {"problem_file": problem.source,
-                            "control": {"correction": problem.control.correction}}
-    if problem.faults:  # a test scenario's faults travel to the session too
-        meta["faults"] = list(problem.faults)
+    meta = plan_meta(problem)
     accepted = False
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing
@@ -341,6 +337,16 @@ def plan(
     return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
 
 
+def plan_meta(problem: Problem) -> dict[str, Any]:
+    """What a plan of ``problem`` carries to the session it runs: the problem file, the
+    controller's settings and a test scenario's faults."""
+    meta: dict[str, Any] = {"problem_file": problem.source,
+                            "control": {"correction": problem.control.correction}}
+    if problem.faults:
+        meta["faults"] = list(problem.faults)
+    return meta
+
+
 def _nearest(requested: dict, achievable: Achievable, found: dict) -> tuple:
     """The feasible alternative with the smaller relative change: slower at the requested
     amplitude ("frequency"; the period rounded up to whole servo periods, so that it
@@ -363,8 +369,8 @@ def plan_from_solution(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict,
                        total: float) -> Plan:  # fmt: skip
     """The :class:`Plan` of a solved ``ocp`` (tool poses by Pinocchio, the template at the
     knots)."""
-    base = ocp.scene.robot_base
-    poses = [base * frame_pose(ocp.robot, qi, ocp.problem.tool) for qi in sol.q]
+    poses = ocp.scene.robot_base.homogeneous @ frame_placements(ocp.robot, sol.q,
+                                                                  (ocp.problem.tool,))[:, 0]
     meta = dict(meta)
     meta["sigma"] = sol.sigma
     meta["tolerance"] = {
@@ -375,8 +381,8 @@ def plan_from_solution(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict,
         info=info,
         solution=sol,
         template=ocp.template.sample(sol.t),
-        tool_position=np.array([m.translation for m in poses]),
-        tool_rotation=np.array([m.rotation for m in poses]),
+        tool_position=poses[:, :3, 3],
+        tool_rotation=poses[:, :3, :3],
         force=ocp.template.force,
         joint_names=tuple(ocp.robot.joint_names),
         build_time=ocp.build_time,
@@ -386,4 +392,4 @@ def plan_from_solution(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict,
 
 
 __all__ = ["PLAN_FORMAT", "PLAN_VERSION", "Plan", "PlanInfo", "Request", "plan",
-           "plan_from_solution", "resolve_problem"]  # fmt: skip
+           "plan_from_solution", "plan_meta", "resolve_problem"]  # fmt: skip
