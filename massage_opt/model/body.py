@@ -24,6 +24,7 @@ Safety limits are ISO/TS 15066:2016 Annex A quasi-static values
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -181,8 +182,41 @@ def _backend(*values: Any) -> Any:
     return np
 
 
+@functools.cache
+def _skin_functions() -> tuple[Any, Any]:
+    """h and its gradient as CasADi Functions of scalar (x, y), built once on SX: an OCP
+    calls one Function node per point instead of building ~20 MX operations (each about
+    0.1 ms in Python, seconds over a 200-knot OCP's stages)."""
+    import casadi
+
+    x, y = casadi.SX.sym("x"), casadi.SX.sym("y")
+    return (casadi.Function("skin_height", [x, y], [_height(x, y)]),
+            casadi.Function("skin_gradient", [x, y], list(_gradient(x, y))))  # fmt: skip
+
+
+def _mx_call(function: Any, x: Any, y: Any) -> Any:
+    """``function`` of scalar (x, y) applied to MX ``x``, ``y`` of one shape (mapped over
+    their elements), its outputs in that shape."""
+    import casadi
+
+    shape = x.shape
+    n = shape[0] * shape[1]
+    if n == 1:
+        return function(x, y)
+    out = function.map(n)(casadi.reshape(x, 1, n), casadi.reshape(y, 1, n))
+    outs = out if isinstance(out, tuple) else (out,)
+    shaped = tuple(casadi.reshape(o, shape[0], shape[1]) for o in outs)
+    return shaped if isinstance(out, tuple) else shaped[0]
+
+
+def _is_mx(*values: Any) -> bool:
+    return any(type(v).__name__ == "MX" for v in values)
+
+
 def _height(x: Any, y: Any) -> Any:
     """Skin height above the table top h(x, y) [m] (NumPy arrays or CasADi expressions)."""
+    if _is_mx(x, y):
+        return _mx_call(_skin_functions()[0], x, y)
     m = _backend(x, y)
     h = _BASE_HEIGHT - _LATERAL_CURVATURE * y**2
     for a, c, w in _BUMPS:
@@ -192,6 +226,8 @@ def _height(x: Any, y: Any) -> Any:
 
 def _gradient(x: Any, y: Any) -> tuple[Any, Any]:
     """(dh/dx, dh/dy) [-] of :func:`_height`."""
+    if _is_mx(x, y):
+        return _mx_call(_skin_functions()[1], x, y)
     m = _backend(x, y)
     dx = 0.0 * x
     for a, c, w in _BUMPS:

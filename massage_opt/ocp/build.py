@@ -225,6 +225,19 @@ class OCP:
         configure_solver(self, solver)
 
 
+class _StageBatch:
+    """Collects one stage's path constraints for a single ``Opti.subject_to`` (one call per
+    constraint grows with the problem: at 200 knots 2800 calls took 2 s, about half
+    of the build); the order, and so the NLP, is the same."""
+
+    def __init__(self, opti: ca.Opti) -> None:
+        self.bounded = opti.bounded
+        self.items: list[Any] = []
+
+    def subject_to(self, constraint: Any) -> None:
+        self.items.append(constraint)
+
+
 def _link_clearance(robot: Any, scene: Scene, path: np.ndarray,
                     minimum: float) -> LinkClearance:  # fmt: skip
     """The :class:`LinkClearance` of the spheres that come within :data:`CLEARANCE_NEAR` of
@@ -468,8 +481,10 @@ def build_ocp(
                 sigma,
             )
             opti.subject_to(X[k + 1] == nxt)
+            batch = _StageBatch(opti)
             for con in constraints:
-                con.add(opti, stage)
+                con.add(batch, stage)
+            opti.subject_to(batch.items)
             if k == 0:
                 opti.subject_to(x[0 : 3 * n] - start == 0)
                 opti.subject_to(opti.bounded(0.0, sigma, params["sigma_max"]))

@@ -360,9 +360,10 @@ class LinkClearance(Constraint):
             rows = self.table.tolist()
             opti.subject_to(c[2, rows].T >= self.scene.table_height + least
                             + self._r[self.table])  # fmt: skip
-        for i in self.body.tolist():
-            gap = c[2, i] - self.scene.surface_height(c[0, i], c[1, i])
-            opti.subject_to(gap >= (self._r[i] + least) / self.COS_SLOPE)
+        if len(self.body):
+            rows = self.body.tolist()
+            gap = c[2, rows] - self.scene.surface_height(c[0, rows], c[1, rows])
+            opti.subject_to(gap.T >= (self._r[self.body] + least) / self.COS_SLOPE)
 
     def margins(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(table margins, body margins) [m] of the listed spheres at ``q`` (>= 0: kept);

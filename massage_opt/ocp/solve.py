@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, cast
 
 import casadi as ca
@@ -84,6 +84,29 @@ def _state_guess(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.nd
     dq = (np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0)) / (2 * h)
     ddq = (np.roll(q, -1, axis=0) - 2 * q + np.roll(q, 1, axis=0)) / h**2
     return dq, ddq, (np.roll(ddq, -1, axis=0) - ddq) / h
+
+
+def predicted(ocp: OCP, start: OCPSolution, before: np.ndarray) -> OCPSolution:
+    """``start`` moved to ``ocp``'s template: each knot's joints shifted by the
+    differential IK of the tool position's change from ``before`` (the template's knot
+    positions (N, 3) [m, world] that ``start`` solved) to the current template's, their
+    derivatives by the shift's own (periodic finite differences); the multipliers kept. A
+    warm start from another request then starts on the new template instead of a force
+    level's few millimetres off it (the press between peaks of 35 and 42 N: 17-25
+    iterations without, 9-19 with)."""
+    N, n = ocp.knots, ocp.n
+    if len(start.q) != N + 1 or abs(start.period - ocp.period) > 1e-12:
+        return start  # set_initial rescales another period's path itself
+    after = ocp.template.sample(ocp.knot_times()[:-1]).position
+    to_base = ocp.scene.robot_base.rotation.T
+    shift = np.zeros((N, n))
+    for k in range(N):
+        jac = frame_jacobian(ocp.robot, start.q[k], ocp.problem.tool)[:3]
+        shift[k] = np.linalg.lstsq(jac, to_base @ (after[k] - before[k]), rcond=None)[0]
+    dq, ddq, jerk = _state_guess(shift, ocp.period / N)
+    close = lambda a: np.vstack([a, a[:1]])  # noqa: E731 - the periodic end knot
+    return replace(start, q=start.q + close(shift), dq=start.dq + close(dq),
+                   ddq=start.ddq + close(ddq), jerk=start.jerk + jerk)  # fmt: skip
 
 
 def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> None:
@@ -287,5 +310,5 @@ def _values(x: Any) -> Any:  # pragma: no cover - kept for symmetry with casadi 
     return ca.DM(x)
 
 
-__all__ = ["OCPSolution", "check_solution", "read_solution", "run_solver", "sample_solution",
-           "set_initial", "solve_ocp"]  # fmt: skip
+__all__ = ["OCPSolution", "check_solution", "predicted", "read_solution", "run_solver",
+           "sample_solution", "set_initial", "solve_ocp"]  # fmt: skip

@@ -28,6 +28,7 @@ from typing import Any
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
 from massage_opt.ocp import OCPSolution, build_ocp, solve_ocp
+from massage_opt.ocp.solve import predicted
 from massage_opt.planner.plan import (
     Plan,
     PlanInfo,
@@ -121,9 +122,11 @@ class Replanner:
         t0 = time.perf_counter()
         problem = self.request(**changes)
         ocp = self.ocp
+        before = ocp.template.sample(ocp.knot_times()[:-1]).position
         ocp.retarget(problem)
         warm = self.last is not None
-        sol = solve_ocp(ocp, warm_start=self.last)
+        start = predicted(ocp, self.last, before) if warm else None
+        sol = solve_ocp(ocp, warm_start=start)
         self.solves += 1
         if not sol.template_met:
             logger.info("%s: the warm solve missed the template; planning it from scratch",
