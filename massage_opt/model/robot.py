@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 import logging
 import os
 import tempfile
@@ -62,6 +61,8 @@ class _ArmSpec:
 def _erd_share() -> Path:
     """``.../share`` folder of example-robot-data (the parent of its package folder)."""
     try:
+        import importlib.metadata  # 45 ms, for another arm only (massage-opt info's start)
+
         files = importlib.metadata.files("example-robot-data") or []
     except importlib.metadata.PackageNotFoundError as exc:
         raise FileFormatError("example-robot-data", "package not installed") from exc
