@@ -129,10 +129,11 @@ def session_of(
     n = cycles_needed(cycle.duration, cycles, min_time, min_cycles)
     start = robot.q_home if home is None else home
     kind = TECHNIQUE_REGISTRY.get(cycle.info.technique if cycle.info is not None else "")
-    # a technique that holds a point settles its contact before it starts; not the beat
-    # (position mode: its force is the strike's) nor a stroke (its landing is part of its
-    # profile: the push lands and sinks at the start of each stroke)
-    rests = kind is not None and not kind.position_mode and not kind.stroke
+    # a force-controlled technique lands at rest, guarded, and settles its contact before
+    # it starts; not the beat (position mode: its force is the strike's). A push that
+    # landed moving met x3 tissue at 129 N and lost contact; landing at the stroke's end
+    # it runs its strokes
+    rests = kind is not None and not kind.position_mode
     dwell = CONTACT_DWELL if rests else 0.0
     guard = None
     if rests and np.any(cycle.f_d > 0):

@@ -37,9 +37,10 @@ PERIOD = 0.008
 # Press: approach ends ~0.77 s, f_d ramps to its 42.6 N peak by ~1.6 s and holds it 3 s.
 PRESS_FAULT_AT = 1.8  # [s] mid-press, at the held peak
 PRESS_RUN = 2.3  # [s] simulated
-# Push: the stroke is under way ~1.5 s after the approach.
-PUSH_FAULT_AT = 2.0
-PUSH_RUN = 2.7
+# Push: the fault comes this long into the stroke (after the guarded landing and the contact
+# dwell), and the run lasts this long after it.
+PUSH_INTO_STROKE = 0.5  # [s]
+PUSH_AFTER = 0.7  # [s]
 
 
 @pytest.fixture(scope="module")
@@ -129,10 +130,17 @@ def test_stiffness_times_three_mid_press(setup):
         assert np.max(np.abs(log.true_force[tail] - log.f_d[tail])) < 5.0
 
 
+def _stroke_time(setup) -> float:
+    """:data:`PUSH_INTO_STROKE` into the push's stroke [s]."""
+    traj = setup[3]["push"]
+    return float(traj.t[np.flatnonzero(traj.phase == "technique")[0]]) + PUSH_INTO_STROKE
+
+
 def test_body_shift_two_cm_across_during_push(setup):
-    shift = BodyShift(PUSH_FAULT_AT, offset=(0.0, 0.02, 0.0), ramp=0.1)
-    log, watchdog = run(setup, "push", [shift], PUSH_RUN)
-    out = outcome(setup, log, PUSH_FAULT_AT)
+    at = _stroke_time(setup)
+    shift = BodyShift(at, offset=(0.0, 0.02, 0.0), ramp=0.1)
+    log, watchdog = run(setup, "push", [shift], at + PUSH_AFTER)
+    out = outcome(setup, log, at)
     common_checks(log, out, min_margin=60.0)
     if out["first_event"] is not None:
         assert out["periods_to_stop"] >= 0  # never before the shift
@@ -140,9 +148,10 @@ def test_body_shift_two_cm_across_during_push(setup):
 
 def test_body_shift_two_cm_up_into_the_tool_during_push(setup):
     # the patient arches 2 cm towards the tool in 0.1 s (0.2 m/s): the worst direction
-    shift = BodyShift(PUSH_FAULT_AT, offset=(0.0, 0.0, 0.02), ramp=0.1)
-    log, watchdog = run(setup, "push", [shift], PUSH_RUN)
-    out = outcome(setup, log, PUSH_FAULT_AT)
+    at = _stroke_time(setup)
+    shift = BodyShift(at, offset=(0.0, 0.0, 0.02), ramp=0.1)
+    log, watchdog = run(setup, "push", [shift], at + PUSH_AFTER)
+    out = outcome(setup, log, at)
     common_checks(log, out, min_margin=10.0)
     assert out["first_event"] in ("force_rate", "force_limit")
     assert 0 <= out["periods_to_stop"] <= 13  # within the 0.1 s ramp
@@ -488,3 +497,33 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
         out[scale] = tracking(log)
     print(f"\ntracking RMS [N]: nominal {nominal:.2f}, {out}")
     assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)
+
+
+def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
+    """The push's session lands at the stroke's end on a guarded leg and rests there
+    before the stroke (its tissue fitted, as the press's). On tissue x3 from the start,
+    unknown to the controller, the stroke then runs without an event or lift-off, within
+    a few times the nominal tracking error; landing in motion, as before, it met the
+    tissue at 130 N and lost contact."""
+    from massage_opt.sim.faults import parse_fault
+
+    traj = setup[3]["push"]
+    near = traj.meta["session"]["near_body"]
+    assert near["contact_speed"] is not None and near["guard_clearance"] > 0
+    first = int(np.flatnonzero(traj.phase == "technique")[0])
+    assert "contact" in set(traj.phase[:first].tolist())  # the dwell before the stroke
+
+    def tracking(log):
+        phase = log.mask("technique")
+        return float(np.sqrt(np.mean((log.true_force - log.f_d)[phase] ** 2)))
+
+    nominal, _ = run(setup, "push", [], traj.duration)
+    stiff, _ = run(setup, "push", [parse_fault("stiffness_step:at=0,factor=3")], traj.duration)
+    judged = safety_margin(stiff, setup[1], setup[2])
+    assert judged.first_event is None and judged.completed, judged
+    assert judged.peak_true_force < 0.5 * judged.limit, judged
+    assert float(np.min(stiff.true_force[stiff.mask("technique")])) > 3.0  # no lift-off
+    ratio = stiff.meta["controller"]["stiffness_ratio"]
+    assert 0.75 * 3.0 ** (1 / 1.5) < ratio < 1.25 * 3.0 ** (1 / 1.5), ratio
+    print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
+    assert tracking(stiff) < 3.0 * tracking(nominal), (tracking(nominal), tracking(stiff))

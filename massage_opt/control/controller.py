@@ -302,7 +302,6 @@ class MassageController:
         self.fitted_ratio: float | None = None  # what the dwell's fit read
         self._dwell_force = 0.0
         self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
-        self._depth_of: Any = None  # force [N] -> the body model's depth [m], once fitted
         self._x_c = 0.0
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -411,7 +410,7 @@ class MassageController:
             self._dwell_force = f_d
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
-        x_ff = self._feed_forward(f_d) if phase == "technique" else 0.0
+        x_ff = self._feed_forward(f_d, planned.region) if phase == "technique" else 0.0
         x_learn = x_ff
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
@@ -583,27 +582,34 @@ class MassageController:
         ratio = float(np.clip(slope / nominal, *ESTIMATE_RANGE))
         self._dwell_fit = {}
         self.fitted_ratio = ratio
-        top = tissue.force(tissue.thickness)
-        self._depth_of = lambda f: float(tissue.depth_for_force(min(f, top)))
-        self._dwell_depth = self._depth_of(self._dwell_force)
+        self._dwell_depth = self._depth_of(self._dwell_force, self.region)
         if 1.0 / ESTIMATE_DEADBAND < ratio < ESTIMATE_DEADBAND:
             self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
             return
         self.stiffness_ratio = ratio
         self.admittance.mass *= ratio
         self.admittance.damping *= ratio
+        if self.learner is not None:  # its force-to-offset gain too
+            self.learner.k_nominal *= ratio
         log.info("t = %.2f s: tissue %.2f x the body model's (%.0f N/mm over %.1f mm); "
                  "admittance scaled", t, ratio, slope / 1e3, 1e3 * np.ptp(x[keep]))  # fmt: skip
 
-    def _feed_forward(self, f_d: float) -> float:
+    def _depth_of(self, force: float, region: str | None) -> float:
+        """The body model's static indentation [m] for ``force`` [N] in ``region`` (the
+        session's where the tool is off the regions)."""
+        tissue = self.scene.region(region or self.region).tissue
+        return float(tissue.depth_for_force(min(force, tissue.force(tissue.thickness))))
+
+    def _feed_forward(self, f_d: float, region: str | None) -> float:
         """The plan indents for the body model's tissue; on tissue ``r`` times as stiff
         (tangent, at the same force) a power law needs ``1/r`` of the depth: the offset
-        [m] that corrects the plan's indentation at ``f_d`` [N] relative to the dwell's
+        [m] that corrects the plan's indentation at ``f_d`` [N] in the ``region`` under
+        the tool (a stroke crosses into the hip's softer law) relative to the dwell's
         (where the admittance's offset already holds the patient's)."""
         r = self.stiffness_ratio
         if r is None or r == 1.0 or f_d <= 0.0:
             return 0.0
-        return (1.0 / r - 1.0) * (self._depth_of(f_d) - self._dwell_depth)
+        return (1.0 / r - 1.0) * (self._depth_of(f_d, region) - self._dwell_depth)
 
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new

@@ -327,6 +327,11 @@ def make_correction(name: str) -> StrikeCorrection:
     return kind()
 
 
+#: A cycle whose RMS error is this many times the best cycle's undoes the learning since
+#: (:class:`CycleLearning`).
+WORSE = 1.25
+
+
 class CycleLearning:
     """Cycle-to-cycle learning of a force-error feed-forward for periodic strokes (push).
 
@@ -334,15 +339,20 @@ class CycleLearning:
     strike: a stroke over a curved back meets the same tissue at the same phase of every
     cycle, so the admittance's residual error repeats. After each cycle the offset profile
     [m] along the pressing direction is updated from that cycle's error, with a phase lead
-    that covers the loop's delay and a smoothing that keeps it from learning noise::
+    that covers the loop's delay, and the result low-passed (Q, a periodic moving average,
+    as on the error: iterative learning control's robustness filter)::
 
-        u_{k+1}[j] = u_k[j] + gain * smooth(e_k)[j + lead] / k_nominal,   e = f_d - f
+        u_{k+1} = Q(u_k + gain * Q(e_k)[j + lead] / k_nominal),   e = f_d - f
+
+    A cycle worse than :data:`WORSE` times the best one so far puts the best cycle's
+    profile back and halves the gain: a learner must not make the stroke worse.
 
     Args:
         samples: Samples per cycle.
-        gain: Learning gain [-] (0.5: push's cycle RMS error fell 6.3 -> 4.6 N over four
-            cycles in PyBullet; 1.0 overshot in the fourth cycle).
-        k_nominal: Assumed tissue stiffness [N/m] (generic, not the simulated tissue's).
+        gain: Learning gain [-] (the push, 11 cycles in PyBullet: 3.8 N RMS without
+            learning, 3.3 N with 0.5).
+        k_nominal: Assumed tissue stiffness [N/m] (generic, not the simulated tissue's;
+            the controller scales it by the patient's fitted stiffness ratio).
         lead: Phase lead [samples] (about the loop delay, 25 ms).
         smoothing: Width of the moving-average smoothing [samples].
         max_offset: Largest |u| [m].
@@ -371,6 +381,7 @@ class CycleLearning:
         self._seen = np.zeros(self.samples, dtype=bool)
         self.cycles = 0
         self.history: list[float] = []  # RMS error of each finished cycle [N]
+        self._best = (math.inf, self.profile.copy())  # the lowest cycle RMS and its profile
 
     def step(self, j: int, error: float) -> float:
         """Record the force error ``f_d - f`` [N] at sample ``j`` of the cycle and return
@@ -384,16 +395,30 @@ class CycleLearning:
 
     def _update(self) -> None:
         e = self._errors
-        self.history.append(float(np.sqrt(np.mean(e**2))))
-        w = self.smoothing
-        padded = np.concatenate([e[-w:], e, e[:w]])  # the cycle is periodic
-        smooth = np.convolve(padded, np.ones(w) / w, mode="same")[w:-w]
-        ahead = np.roll(smooth, -self.lead)
-        self.profile = np.clip(
-            self.profile + self.gain * ahead / self.k_nominal, -self.max_offset, self.max_offset
-        )
+        rms = float(np.sqrt(np.mean(e**2)))
+        self.history.append(rms)
+        if rms <= self._best[0]:
+            self._best = (rms, self.profile.copy())
+        if rms > WORSE * self._best[0]:
+            # the profile made the cycle worse (learning that does not converge, as on a
+            # stiffer patient than the gain assumes): back to the best one, at half the gain
+            self.profile = self._best[1].copy()
+            self.gain *= 0.5
+        else:
+            ahead = np.roll(self._smooth(e), -self.lead)
+            # the whole profile is low-passed again each cycle (the Q-filter of iterative
+            # learning control): without it the errors the loop cannot remove (a force
+            # step) pile up cycle after cycle, and by the tenth the push's offset rang at 2 mm
+            learned = self._smooth(self.profile + self.gain * ahead / self.k_nominal)
+            self.profile = np.clip(learned, -self.max_offset, self.max_offset)
         self._seen[:] = False
         self.cycles += 1
+
+    def _smooth(self, values: np.ndarray) -> np.ndarray:
+        """Periodic moving average over :attr:`smoothing` samples (zero phase)."""
+        w = self.smoothing
+        padded = np.concatenate([values[-w:], values, values[:w]])  # the cycle is periodic
+        return np.convolve(padded, np.ones(w) / w, mode="same")[w:-w]
 
 
 __all__ = [

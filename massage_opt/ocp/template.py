@@ -288,8 +288,19 @@ class Template:
         x, y = self._stroke_xy(tt)
         skin = np.stack([x, y, self.scene.surface_height(x, y)], axis=1)
         normal = self.scene.surface_normal(x, y)
-        depth = self._band_limited(tt, self._depths)  # no sag: see _SAGGED
-        return skin - normal * depth[:, None], -normal
+        return skin - normal * self._sweep_depth(tt)[:, None], -normal
+
+    def _sweep_depth(self, tt: np.ndarray) -> np.ndarray:
+        """The push's frame depth [m] at times ``tt``: the tissue's indentation for f_d
+        less the skin's rise under the palm, band-limited together. The rise alone has
+        kinks where the skin turns from concave to convex; fed forward raw, the loop rang
+        there. Without it the loop had to find a 0-5 mm offset that changes along the
+        stroke (the hollow, the flank, the valley before the buttock): 5.1 N RMS of
+        tracking against 3.2 N with it (5 cycles, patches)."""
+        tool = self.problem.tool
+        return self._band_limited(
+            tt, lambda x, y, f: self._depths(x, y, f) - sag(self.scene, tool, x, y), floor=None
+        )
 
     def _hold(self, tt: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vibrate: on the target along the normal, at the mean force's indentation, for the
@@ -336,7 +347,7 @@ class Template:
     def _sweep_symbolic(self, tt: np.ndarray, s: np.ndarray, A: Any) -> tuple[list, list]:
         p0 = np.asarray(self.target.position)
         axis = np.asarray(self.scene.body_axis, dtype=float)
-        depth = self._band_limited(tt, self._depths)
+        depth = self._sweep_depth(tt)
         cols_p, cols_z = [], []
         for sk, dk in zip(s, depth, strict=True):
             sweep = A * math.sin(2.0 * math.pi * sk)
@@ -374,18 +385,21 @@ class Template:
         sweep = self.amplitude * np.sin(2.0 * math.pi * tt / self.period)
         return p0[0] + sweep * axis[0], p0[1] + sweep * axis[1]
 
-    def _band_limited(self, tt: np.ndarray, depth_of: Any) -> np.ndarray:
+    def _band_limited(self, tt: np.ndarray, depth_of: Any,
+                      floor: float | None = 0.0) -> np.ndarray:  # fmt: skip
         """Nominal indentation [m] for f_d at times ``tt``, keeping only the first
         ``motion.harmonics`` harmonics of the cycle: the static inverse of the tissue law
         has an infinite slope at zero force, and a force step would ask the arm for an
-        infinite jerk; the admittance loop corrects the rest of the force error."""
+        infinite jerk; the admittance loop corrects the rest of the force error. At least
+        ``floor`` [m] (None: a frame depth that may be above the skin)."""
         if self._depth_series is None:
             grid = np.arange(_GRID) / _GRID * self.period
             x, y = self._stroke_xy(grid)
             f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
             d = depth_of(x, y, f)
             self._depth_series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
-        return np.maximum(_fourier(self._depth_series, self.period, tt), 0.0)
+        depth = _fourier(self._depth_series, self.period, tt)
+        return depth if floor is None else np.maximum(depth, floor)
 
     def _region_at(self, x: float, y: float):
         try:
@@ -414,9 +428,8 @@ _MOTIONS = {"strike": Template._strike, "normal": Template._normal, "sweep": Tem
 _SYMBOLIC = {"strike": Template._strike_symbolic, "sweep": Template._sweep_symbolic}
 #: The motions whose indentation is fed forward band-limited (``motion.harmonics``).
 _BAND_LIMITED = ("normal",)
-#: The motions whose feed-forward places a flat tool by the skin's rise under its face. Not
-#: the sweep yet: with it the push's loop went unstable in a first run (the pad's rim
-#: meets the hollow first and the deepest patch jumps along the rim as it slides).
-_SAGGED = ("normal", "hold")
+#: The motions whose feed-forward places a flat tool by the skin's rise under its face (the
+#: sweep's band-limited with its depth: :meth:`Template._sweep_depth`).
+_SAGGED = ("normal", "hold", "sweep")
 
 __all__ = ["CycleForce", "Template", "TemplateSample"]
