@@ -133,9 +133,8 @@ def test_every_planned_trajectory_passes_check(technique, tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] is True and report["violations"] == [] and report["samples"] > 100
     traj = load_trajectory(out)
-    # a technique that holds a point rests on the body before it (phase "contact")
-    rest = ["contact"] if technique in ("press", "vibrate") else []
-    assert [p for p, _, _ in traj.phases()] == ["approach", *rest, "technique", "retract"]
+    # a force-controlled technique (press, push) rests on the body before it ("contact")
+    assert [p for p, _, _ in traj.phases()] == ["approach", "contact", "technique", "retract"]
     safety = traj.meta["safety"]
     assert safety["peak_speed_near_body"] > 0.0 and safety["speed_margin"] >= 0.0
     assert traj.meta["session"]["near_body"]["ok"]
