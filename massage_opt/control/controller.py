@@ -597,8 +597,7 @@ class MassageController:
     def _depth_of(self, force: float, region: str | None) -> float:
         """The body model's static indentation [m] for ``force`` [N] in ``region`` (the
         session's where the tool is off the regions)."""
-        tissue = self.scene.region(region or self.region).tissue
-        return float(tissue.depth_for_force(min(force, tissue.force(tissue.thickness))))
+        return float(self.scene.region(region or self.region).tissue.capped_depth(force))
 
     def _feed_forward(self, f_d: float, region: str | None) -> float:
         """The plan indents for the body model's tissue; on tissue ``r`` times as stiff

@@ -110,6 +110,11 @@ class Tissue:
             )
         return float(depth) if depth.ndim == 0 else depth
 
+    def capped_depth(self, force: Any) -> Any:
+        """:meth:`depth_for_force` with the force capped at what the thickness holds (a
+        force beyond it gives the thickness): a plan's or a controller's nominal depth."""
+        return self.depth_for_force(np.minimum(force, self.force(self.thickness)))
+
     def scaled(self, factor: float) -> Tissue:
         """A copy with the stiffness multiplied by ``factor`` (> 0): another patient."""
         k = self.stiffness * positive("factor", factor)

@@ -61,12 +61,12 @@ def frame_placements(robot: Robot, qs, frames: tuple[str, ...]) -> np.ndarray:
     check needs thousands). Raises :class:`UnknownFrame` or :class:`ConfigurationError`."""
     ids = [frame_id(robot, f) for f in frames]
     qs = np.asarray(qs, dtype=float)
-    if qs.ndim != 2:
-        raise ConfigurationError("qs", qs.shape, f"(K, {robot.nq}) joint positions [rad]")
+    if qs.ndim != 2 or qs.shape[1] != robot.nq or not np.all(np.isfinite(qs)):
+        raise ConfigurationError("qs", qs.shape, f"finite (K, {robot.nq}) joint positions [rad]")
     model, data = robot.model, robot.data
     out = np.empty((len(qs), len(ids), 4, 4))
     for i, q in enumerate(qs):
-        pin.forwardKinematics(model, data, check_configuration(robot, q))
+        pin.forwardKinematics(model, data, q)
         for j, fid in enumerate(ids):
             out[i, j] = pin.updateFramePlacement(model, data, fid).homogeneous
     return out

@@ -19,6 +19,7 @@ import pinocchio as pin
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import InvalidInput
 from massage_opt.model.collision import arm_geometry, hand_links
+from massage_opt.model.kinematics import frame_placements
 from massage_opt.model.robot import Robot
 from massage_opt.model.twin import CasadiKinematics
 
@@ -110,7 +111,6 @@ class SphereCover:
             for f in sorted({s.frame for s in spheres})
         }
         self._local = np.array([s.center for s in spheres])
-        self._data = robot.model.createData()
         self._function: ca.Function | None = None
 
     @property
@@ -126,16 +126,9 @@ class SphereCover:
         """World centres (K, M, 3) [m] at each row of ``qs`` (K, nq) [rad]: the frames'
         placements gathered per sample, the spheres moved in one product (a finely
         sampled check calls this on thousands of samples)."""
-        qs = finite_array("qs", qs)
-        if qs.ndim != 2 or qs.shape[1] != self.robot.nq:
-            raise InvalidInput("qs", qs.shape, f"(K, {self.robot.nq}) joint positions [rad]")
-        model, data = self.robot.model, self._data
         frames = list(self._rows)
-        placements = np.empty((len(qs), len(frames), 4, 4))
-        for i, q in enumerate(qs):
-            pin.forwardKinematics(model, data, q)
-            for j, f in enumerate(frames):
-                placements[i, j] = pin.updateFramePlacement(model, data, f).homogeneous
+        names = tuple(self.robot.model.frames[f].name for f in frames)
+        placements = frame_placements(self.robot, qs, names)
         world = self.base.homogeneous @ placements  # (K, F, 4, 4)
         out = np.empty((len(qs), len(self._local), 3))
         for j, f in enumerate(frames):

@@ -374,7 +374,7 @@ class Template:
             laws = {r: (self.scene.region(r).tissue, names == r) for r in set(names.ravel())}
         out = np.empty(x.shape)
         for law, mask in laws.values():
-            out[mask] = law.depth_for_force(np.minimum(force[mask], law.force(law.thickness)))
+            out[mask] = law.capped_depth(force[mask])
         return out
 
     def _stroke_xy(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -410,10 +410,7 @@ class Template:
     def _depth_limit(self, x: float, y: float) -> float:
         region = self._region_at(x, y)
         if region.name not in self._limits:  # a region's, so once per region
-            tissue = region.tissue
-            self._limits[region.name] = float(
-                tissue.depth_for_force(min(region.max_force, tissue.force(tissue.thickness)))
-            )
+            self._limits[region.name] = float(region.tissue.capped_depth(region.max_force))
         return self._limits[region.name]
 
     def describe(self) -> dict[str, float]:

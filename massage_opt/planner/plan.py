@@ -320,7 +320,15 @@ def plan(
                                     "not re-solve; try solver='ipopt'")  # fmt: skip
             accepted = True
             meta["nearest_kept"] = "amplitude" if mode == "frequency" else "frequency"
-    info = PlanInfo(
+    info = plan_info(ocp, robot, Request(**requested), accepted)
+    return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
+
+
+def plan_info(ocp: OCP, robot: Any, requested: Request, accepted: bool) -> PlanInfo:
+    """What the plan of the solved ``ocp`` (its problem, period and stroke) is, for
+    ``robot``, against the ``requested`` rate and stroke."""
+    problem = ocp.problem
+    return PlanInfo(
         technique=problem.technique,
         problem=problem.name,
         tool=problem.tool,
@@ -328,13 +336,12 @@ def plan(
         region=ocp.template.region.name,
         robot=robot.name,
         knots=ocp.knots,
-        requested=Request(**requested),
+        requested=requested,
         used=Request(1.0 / ocp.period, ocp.template.amplitude),
         accepted_nearest=accepted,
         technique_frequency=problem.timing.frequency,
         cycles=problem.timing.cycles,
     )
-    return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
 
 
 def plan_meta(problem: Problem) -> dict[str, Any]:
@@ -392,4 +399,4 @@ def plan_from_solution(ocp: OCP, sol: OCPSolution, info: PlanInfo, meta: dict,
 
 
 __all__ = ["PLAN_FORMAT", "PLAN_VERSION", "Plan", "PlanInfo", "Request", "plan",
-           "plan_from_solution", "plan_meta", "resolve_problem"]  # fmt: skip
+           "plan_from_solution", "plan_info", "plan_meta", "resolve_problem"]  # fmt: skip

@@ -31,10 +31,10 @@ from massage_opt.ocp import OCPSolution, build_ocp, solve_ocp
 from massage_opt.ocp.solve import predicted
 from massage_opt.planner.plan import (
     Plan,
-    PlanInfo,
     Request,
     plan,
     plan_from_solution,
+    plan_info,
     plan_meta,
     resolve_problem,
 )
@@ -137,13 +137,8 @@ class Replanner:
             self.problem, self.last = problem, result.solution
             return result
         self.problem, self.last = problem, sol
-        used = Request(1.0 / ocp.period, ocp.template.amplitude)
-        info = PlanInfo(
-            technique=problem.technique, problem=problem.name, tool=problem.tool,
-            target=problem.target, region=ocp.template.region.name, robot=self.robot.name,
-            knots=ocp.knots, requested=used, used=used, accepted_nearest=False,
-            technique_frequency=problem.timing.frequency, cycles=problem.timing.cycles,
-        )  # fmt: skip
+        info = plan_info(ocp, self.robot, Request(1.0 / ocp.period, ocp.template.amplitude),
+                         accepted=False)  # fmt: skip
         meta = plan_meta(problem)
         meta["replan"] = {"warm": warm, "solve_time": sol.solve_time}
         return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
