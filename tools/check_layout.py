@@ -41,6 +41,7 @@ STAGES: list[tuple[str, tuple[str, ...]]] = [
     ("sim", ("sim",)),
     ("evaluation", ("analysis",)),
     ("pipeline", ("pipeline", "reproduce")),
+    ("sweep", ("sweep",)),
     ("cli", ("cli", "__init__", "__main__")),
 ]
 

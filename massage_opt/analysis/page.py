@@ -28,7 +28,7 @@ _SOURCE_TITLES = {
     "wrist": "wrist FT 300-S (simulated)",
 }
 
-_STYLE = """
+STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 72em; padding: 0 1em;
        color: #222; }
 h1 { font-size: 1.6em; } h2 { margin-top: 1.8em; border-bottom: 1px solid #ccc; }
@@ -79,7 +79,7 @@ def page(report: Mapping[str, Any], folder: Path) -> str:
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         "<title>massage_opt reproduce: simulated robot vs the expert</title>",
-        f"<style>{_STYLE}</style></head><body>",
+        f"<style>{STYLE}</style></head><body>",
         "<h1>massage_opt reproduce: the seed paper's experiment, simulated</h1>",
         '<p class="synthetic"><b>Synthetic data.</b> The robot runs are simulated (PyBullet, '
         "a soft nonlinear mannequin, simulated wrist F/T sensor and force plate); the expert "

@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "run a technique in PyBullet under the admittance and log it",
     "reproduce": "plan, simulate and compare all four techniques with the paper",
     "replay": "write (and open) the 3D replay of a saved run log",
+    "sweep": "run every technique across patients, tissues and faults (local or Ray)",
 }
 
 

@@ -43,6 +43,39 @@ from massage_opt.problem import Problem, validated
 logger = logging.getLogger(__name__)
 
 
+def changed(
+    problem: Problem,
+    scene: Any,
+    *,
+    period: float | None = None,
+    amplitude: float | None = None,
+    peak_force: float | None = None,
+    mean_force: float | None = None,
+    target: str | None = None,
+) -> Problem:
+    """``problem`` with these values changed, validated like a problem file: ``period`` of
+    the arm's cycle [s], ``amplitude`` [m] (the beat's stroke, the push's half stroke),
+    ``peak_force`` and ``mean_force`` [N], ``target`` (a target of ``scene``; the region
+    follows it).
+
+    Raises:
+        InvalidInput, UnknownName: A value the problem's schema or the scene rejects.
+    """
+    p = problem
+    timing = p.timing if period is None else replace(p.timing, period=float(period))
+    motion = p.motion if amplitude is None else replace(p.motion, amplitude=float(amplitude))
+    force = p.force
+    if peak_force is not None:
+        force = replace(force, peak=float(peak_force))
+    if mean_force is not None:
+        force = replace(force, mean=float(mean_force))
+    changes: dict[str, Any] = {"timing": timing, "motion": motion, "force": force}
+    if target is not None:
+        scene.target(target)  # UnknownName with the scene's targets
+        changes.update(target=target, region="")
+    return validated(replace(p, **changes))
+
+
 class Replanner:
     """The built OCP of one technique, replanned warm for new requests.
 
@@ -96,19 +129,8 @@ class Replanner:
         ``period`` of the arm's cycle [s], ``amplitude`` [m] (the beat's stroke, the push's
         half stroke), ``peak_force`` and ``mean_force`` [N], ``target`` (a target of the
         scene; the region follows it)."""
-        p = self.problem
-        timing = p.timing if period is None else replace(p.timing, period=float(period))
-        motion = p.motion if amplitude is None else replace(p.motion, amplitude=float(amplitude))
-        force = p.force
-        if peak_force is not None:
-            force = replace(force, peak=float(peak_force))
-        if mean_force is not None:
-            force = replace(force, mean=float(mean_force))
-        changes: dict[str, Any] = {"timing": timing, "motion": motion, "force": force}
-        if target is not None:
-            self.scene.target(target)  # UnknownName with the scene's targets
-            changes.update(target=target, region="")
-        return validated(replace(p, **changes))
+        return changed(self.problem, self.scene, period=period, amplitude=amplitude,
+                       peak_force=peak_force, mean_force=mean_force, target=target)  # fmt: skip
 
     def plan(self, **changes: Any) -> Plan:
         """Plan the last request with ``changes`` (those of :meth:`request`): a warm solve
@@ -144,4 +166,4 @@ class Replanner:
         return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
 
 
-__all__ = ["Replanner"]
+__all__ = ["Replanner", "changed"]

@@ -94,7 +94,9 @@ def _sensor(world: Any, name: str) -> Any:
 
 @dataclass
 class StiffnessStep(Fault):
-    """The patient tenses: tissue stiffness k times ``factor`` in one step.
+    """The patient tenses: tissue stiffness k times ``factor`` in one step, relative to the
+    stiffness when it starts (a x3 step on a patient already at x0.5 makes x1.5); at its
+    end the stiffness before it comes back.
 
     Attributes:
         factor: Stiffness factor [-] (> 0; 3 = three times stiffer).
@@ -103,6 +105,7 @@ class StiffnessStep(Fault):
 
     factor: float = 3.0
     region: str | None = None
+    _before: dict[str, float] = field(default_factory=dict, init=False, repr=False)
     name: ClassVar[str] = "stiffness_step"
 
     def __post_init__(self) -> None:
@@ -118,12 +121,13 @@ class StiffnessStep(Fault):
         return [self.region]
 
     def on(self, world: Any, t: float) -> None:
-        for r in self._regions(world):
-            world.set_region_stiffness(r, self.factor)
+        self._before = {r: world.tissue.region_stiffness_factor(r) for r in self._regions(world)}
+        for r, before in self._before.items():
+            world.set_region_stiffness(r, before * self.factor)
 
     def off(self, world: Any, t: float) -> None:
-        for r in self._regions(world):
-            world.set_region_stiffness(r, 1.0)
+        for r, before in self._before.items():
+            world.set_region_stiffness(r, before)
 
 
 @dataclass
