@@ -17,7 +17,7 @@ import pytest
 
 from massage_opt.analysis.safety import safety_margin
 from massage_opt.errors import InvalidInput
-from massage_opt.pipeline import session_of
+from massage_opt.pipeline import prepare, session_of
 from massage_opt.safety import SafetyLimits, Watchdog
 from massage_opt.sim import run as simulate_mod
 from massage_opt.sim.faults import (
@@ -497,6 +497,26 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
         out[scale] = tracking(log)
     print(f"\ntracking RMS [N]: nominal {nominal:.2f}, {out}")
     assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)
+
+
+def test_the_shipped_press_stays_on_its_force_on_a_softer_patient(robot, scene):
+    """The shipped 200-knot press rises to its peak at 213 N/s and leaves its correction
+    filter 10 % of joint 2's jerk limit; on tissue x0.5 (unknown to the controller) the
+    rise needs 1.8x the plan's motion. The admittance once ran ahead of the lagging filter
+    and the filter, caught up, plunged the palm 3 cm into the tissue: 1667 N (found by the
+    robustness sweep; the suite's 30-knot press rises at 35 N/s and never showed it). The
+    anti-windup into the body (``MassageController._unwind``) keeps it within 1 mm of
+    what the arm realizes (measured: peak 27 N, 2.2 N RMS)."""
+    ready = prepare("press", robot, scene, cycles=1)  # the shipped problem, 200 knots
+    log = simulate_mod.simulate(ready.session, robot, scene, watchdog=True, tissue="surface",
+                                faults=[StiffnessStep(0.0, factor=0.5)])  # fmt: skip
+    judged = safety_margin(log, scene)
+    assert judged.first_event is None and judged.completed, judged
+    technique = log.mask("technique")
+    assert judged.peak_true_force < 1.5 * float(np.max(log.f_d)), judged
+    assert float(np.min(log.true_force[technique])) > 3.0  # no lift-off
+    rms = float(np.sqrt(np.mean((log.true_force - log.f_d)[technique] ** 2)))
+    assert rms < 4.0, rms
 
 
 def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):

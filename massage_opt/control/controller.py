@@ -50,7 +50,7 @@ import copy
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -85,6 +85,9 @@ VIBRATION_AMPLITUDE = 0.001
 VIBRATION_MAX_STROKE = 0.002
 #: Time constant of the offset's return to zero outside contact phases [s].
 RELEASE_TIME = 0.1
+#: Largest lead [m] of the admittance's offset over the offset the arm realizes
+#: (:meth:`MassageController._unwind`).
+WINDUP = 1e-3
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
 #: Planned clearance under which a measured force is taken as contact [m].
@@ -303,6 +306,7 @@ class MassageController:
         self._dwell_force = 0.0
         self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
         self._x_c = 0.0
+        self._realized = 0.0  # the offset the filtered correction realizes [m]
         self._angle = 0.0
         self._normal = np.array([0.0, 0.0, 1.0])
 
@@ -418,6 +422,8 @@ class MassageController:
         q_send, dq_send, ddq_send = self._joint_command(
             q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle
         )
+        if active and self.beat is None:
+            self._unwind(x_learn)
         tare_shift = self._retare(k, obs)
         if tare_shift is not None and self.watchdog is None and tare_shift > TARE_TOLERANCE:
             log.warning("re-tare at t = %.3f s moved the sensor's zero by %.1f N", t, tare_shift)
@@ -542,8 +548,34 @@ class MassageController:
             current = self._filter.state
             state = self._filter.reset(np.asarray(current[0]) if current is not None
                                        else correction)  # fmt: skip
+        # the offset the filtered correction realizes: its share of the commanded one
+        # (the IK is linear in a small offset)
+        size = float(correction @ correction)
+        share = float(np.asarray(state[0]) @ correction) / size if size > 1e-18 else 1.0
+        self._realized = share * offset
         return (q_ref + np.asarray(state[0]), dq_ref + np.asarray(state[1]),
                 ddq_ref + np.asarray(state[2]))  # fmt: skip
+
+    def _unwind(self, x_learn: float) -> None:
+        """Anti-windup into the body: where the correction filter (jerk-limited, within
+        what the plan leaves of the joint limits) cannot follow the offset inward, keep
+        the admittance within :data:`WINDUP` of what the arm realizes. Left to integrate
+        an error the arm was not yet acting on, it ran ahead: on tissue x0.5 the shipped
+        press's fast rise asked 1.8x the plan's motion of a filter with 10 % of the jerk
+        limit left, and the filter, caught up, plunged the palm 3 cm into the tissue
+        (1667 N). A lead out of the body is not limited: limited the same way it stopped
+        the lift-offs of the shipped press on x2 and x3 tissue (contact lost, a protective
+        stop), but it also slowed the retract from a body moving into the tool (peak 118 N
+        instead of 53 N at half the envelope speed), and a retract is what keeps a
+        patient safe."""
+        lag = self._x_c + x_learn - self._realized
+        if lag <= WINDUP:
+            return  # a lead out of the body is left alone (see above)
+        loop = self._hold if self.vibrating else self.admittance
+        self._x_c = self._realized - x_learn + WINDUP
+        # no further in until the arm has caught up; phi holds while clamped
+        loop.state = replace(loop.state, offset=self._x_c, velocity=min(loop.state.velocity, 0.0),
+                             saturated=True)  # fmt: skip
 
     def _region_now(self, obs: Observation, planned: ToolContact) -> str | None:
         """The region under the tool now (measured last period), not the plan's."""
