@@ -506,10 +506,13 @@ def test_the_shipped_press_stays_on_its_force_on_a_softer_patient(robot, scene):
     and the filter, caught up, plunged the palm 3 cm into the tissue: 1667 N (found by the
     robustness sweep; the suite's 30-knot press rises at 35 N/s and never showed it). The
     anti-windup into the body (``MassageController._unwind``) keeps it within 1 mm of
-    what the arm realizes (measured: peak 27 N, 2.2 N RMS)."""
+    what the arm realizes (measured over the rise and 2 s of the peak: 27 N, 2.2 N RMS)."""
     ready = prepare("press", robot, scene, cycles=1)  # the shipped problem, 200 knots
+    start = float(ready.session.t[np.flatnonzero(ready.session.phase == "technique")[0]])
+    # the rise to the peak and 2 s of it: the plunge came 0.8 s into the technique
     log = simulate_mod.simulate(ready.session, robot, scene, watchdog=True, tissue="surface",
-                                faults=[StiffnessStep(0.0, factor=0.5)])  # fmt: skip
+                                faults=[StiffnessStep(0.0, factor=0.5)],
+                                duration=start + 2.5)  # fmt: skip
     judged = safety_margin(log, scene)
     assert judged.first_event is None and judged.completed, judged
     technique = log.mask("technique")

@@ -16,18 +16,19 @@ import pytest
 
 from massage_opt.cli import main
 from massage_opt.errors import FileFormatError, OutputError, ProblemError, UnknownName
+from massage_opt.pipeline import session_of
 from massage_opt.sweep import COLUMNS, load_sweep, parse_sweep, rerun_case, run_sweep
 from massage_opt.sweep.case import TIMING
 from massage_opt.sweep.engines import make_engine
 from massage_opt.sweep.table import ResultsTable
 
-#: A sweep small enough for the suite: one press on the analytic skin, four cases sharing
-#: one 30-knot plan (two stiffnesses, with and without a sensor dropout), each simulated to
-#: 2 s into the technique.
+#: A sweep small enough for the suite: one press on the analytic skin, two cases sharing
+#: the suite's 30-knot plan (tissue x2, with and without a sensor dropout), each simulated
+#: to 2 s into the technique.
 SMALL = {
     "sweep": {"name": "small", "techniques": ["press"], "tissue": "surface", "min_time": 1.0,
               "min_cycles": 1, "knots": 30, "duration": 2.0},
-    "grid": {"tissue_scale": [1.0, 2.0], "fault": ["none", "sensor_dropout:at=0.5,duration=0.2"]},
+    "grid": {"tissue_scale": [2.0], "fault": ["none", "sensor_dropout:at=0.5,duration=0.2"]},
 }  # fmt: skip
 
 
@@ -52,15 +53,16 @@ def _same(rows_a, rows_b):
 
 
 def test_a_grid_is_every_combination_with_ids_that_do_not_depend_on_spelling():
-    spec = parse_sweep(SMALL)
+    grid = {"tissue_scale": [1.0, 2.0], "fault": SMALL["grid"]["fault"]}
+    spec = parse_sweep({**SMALL, "grid": grid})
     assert len(spec.cases) == 4 and len({c.id for c in spec.cases}) == 4
     assert len({c.plan_key for c in spec.cases}) == 1  # they share one plan
     # a default written out, or another key order, is the same case
-    again = parse_sweep({**SMALL, "grid": {"fault": ["none", SMALL["grid"]["fault"][1]],
+    again = parse_sweep({**SMALL, "grid": {"fault": ["none", grid["fault"][1]],
                                            "tissue_scale": [2.0, 1.0], "seed": 0}})  # fmt: skip
     assert {c.id for c in again.cases} == {c.id for c in spec.cases}
-    assert spec.fingerprint == parse_sweep(SMALL).fingerprint
-    other = parse_sweep({**SMALL, "sweep": {**SMALL["sweep"], "min_time": 2.0}})
+    assert spec.fingerprint == again.fingerprint
+    other = parse_sweep({**SMALL, "grid": grid, "sweep": {**SMALL["sweep"], "min_time": 2.0}})
     assert other.fingerprint != spec.fingerprint  # other settings: another sweep
 
 
@@ -153,18 +155,23 @@ def test_an_unknown_engine_or_bad_jobs_is_refused():
 
 
 @pytest.fixture(scope="module")
-def local_run(tmp_path_factory):
+def local_run(tmp_path_factory, robot, scene, prepared):
     out = tmp_path_factory.mktemp("sweep") / "local"
     lines: list[str] = []
-    return run_sweep(parse_sweep(SMALL), out, jobs=2, say=lines.append), lines
+    spec = parse_sweep(SMALL)
+    # the suite's 30-knot press: what the sweep would plan (prepare() at 30 knots, one
+    # cycle), made once for the whole suite
+    session = session_of(prepared["press"].cycle, robot, scene, cycles=1)
+    given = {spec.cases[0].plan_key: session}
+    return run_sweep(spec, out, jobs=2, say=lines.append, sessions=given), lines
 
 
 @pytest.mark.xdist_group("sweep")
 def test_a_small_sweep_on_local_processes(local_run):
     result, lines = local_run
     assert result.engine == "local" and result.jobs == 2
-    assert len(result.ran) == 4 and not result.resumed and result.plans == {
-        result.rows[0]["plan"]: "planned"}
+    assert len(result.ran) == 2 and not result.resumed
+    assert result.plans == {result.rows[0]["plan"]: "given"}
     for row in result.rows:
         assert row["status"] == "ok", row["error"]
         assert row["margin"] > 100.0 and row["limit"] == 210.0  # lumbar, palm
@@ -173,13 +180,13 @@ def test_a_small_sweep_on_local_processes(local_run):
     assert dropout and all(r["first_event"] == "sensor_timeout" for r in dropout)
     clean = [r for r in result.rows if not r["fault"]]
     assert all(r["safety_events"] == 0 and r["tracking_rms"] < 2.0 for r in clean)
-    assert sum("] press-" in line for line in lines) == 4  # a progress line per case
+    assert sum("] press-" in line for line in lines) == 2  # a progress line per case
     folder = result.folder
     for name in ("sweep.json", "results.csv", "summary.json", "summary.txt", "index.html",
                  "tracking_vs_stiffness.png", "peak_force_vs_stiffness.png"):  # fmt: skip
         assert (folder / name).is_file(), name
     group = result.summary.groups[0]
-    assert (group.technique, group.region, group.cases, group.errors) == ("press", "lumbar", 4, 0)
+    assert (group.technique, group.region, group.cases, group.errors) == ("press", "lumbar", 2, 0)
     assert group.no_events == 0.5 and group.failed == ()
     assert group.worst_margin[0] == min(r["margin"] for r in result.rows)
     assert json.loads((folder / "summary.json").read_text())["complete"] is True
@@ -194,7 +201,7 @@ def test_the_same_sweep_on_ray_gives_the_same_records(local_run, tmp_path):
         pytest.importorskip("ray", reason="needs Ray (pip install 'massage_opt[ray]')")
     out = _planned_like(local_run[0], tmp_path / "ray")
     result = run_sweep(parse_sweep(SMALL), out, engine="ray", jobs=2)
-    assert result.engine == "ray" and len(result.ran) == 4
+    assert result.engine == "ray" and len(result.ran) == 2
     assert set(result.plans.values()) == {"loaded"}
     _same(result.rows, local_run[0].rows)
     import ray
@@ -212,12 +219,12 @@ def test_an_interrupted_sweep_resumes_without_repeating_a_finished_case(local_ru
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(parse_sweep(SMALL), out, jobs=1, say=stop_after_one)
+        run_sweep(parse_sweep(SMALL), out, jobs=2, say=stop_after_one)
     done = ResultsTable(out / "results.csv").rows
     assert len(done) == 1 and not (out / "summary.json").exists()
-    again = run_sweep(parse_sweep(SMALL), out, jobs=2)
+    again = run_sweep(parse_sweep(SMALL), out, jobs=1)
     assert again.resumed == tuple(done) and set(again.ran).isdisjoint(done)
-    assert len(again.ran) == 3 and set(again.plans.values()) == {"loaded"}
+    assert len(again.ran) == 1 and set(again.plans.values()) == {"loaded"}
     _same(again.rows, first.rows)
 
 

@@ -77,6 +77,7 @@ def run_sweep(
     address: str | None = None,
     plots: bool = True,
     say: Callable[[str], None] | None = None,
+    sessions: Mapping[str, Trajectory] | None = None,
 ) -> SweepResult:
     """Run (or resume) a sweep into the folder ``out``.
 
@@ -89,6 +90,8 @@ def run_sweep(
         address: Ray only: a running cluster's address (default: start a local instance).
         plots: Write the two figures and the page's images.
         say: Called with a progress line as each plan and case finishes.
+        sessions: Sessions you already have, by plan key (``Case.plan_key``): saved to
+            ``plans/`` and run as if planned here (e.g. one made in this process).
 
     Raises:
         OutputError: ``out`` cannot be written, or holds something else (another sweep's
@@ -113,10 +116,10 @@ def run_sweep(
     ran: list[str] = []
     with make_engine(engine, **options) as pool:
         if todo:
-            sessions = _plans(todo, spec, folder, pool, plans, say)
+            given = _plans(todo, spec, folder, pool, plans, say, sessions or {})
             tasks, skipped = [], []
             for case in todo:
-                session = sessions.get(case.plan_key)
+                session = given.get(case.plan_key)
                 if isinstance(session, Trajectory):
                     tasks.append((case, session, spec.settings, _log_path(spec, folder, case)))
                 else:
@@ -166,16 +169,22 @@ def _plan_task(technique: str, params: Mapping[str, Any], settings: Mapping[str,
 
 
 def _plans(todo: list[Case], spec: SweepSpec, folder: Path, pool: Any, status: dict[str, str],
-           say: Callable[[str], None]) -> dict[str, Trajectory | str]:  # fmt: skip
-    """The sessions the cases to run need: loaded from ``plans/`` or planned (in parallel)
-    and saved there; each is then read back from its file, the one copy every case runs."""
+           say: Callable[[str], None], given: Mapping[str, Trajectory]
+           ) -> dict[str, Trajectory | str]:  # fmt: skip
+    """The sessions the cases to run need: loaded from ``plans/``, given, or planned (in
+    parallel) and saved there; each is then read back from its file, the one copy every
+    case runs."""
     needed = {c.plan_key: c for c in todo}
     out: dict[str, Trajectory | str] = {}
     missing = []
     for key, case in needed.items():
         path = folder / "plans" / f"{key}.json"
+        if not path.is_file() and key in given:
+            given[key].to_json(path)
+            status[key] = "given"
         if path.is_file():
-            out[key], status[key] = load_trajectory(path), "loaded"
+            out[key] = load_trajectory(path)
+            status.setdefault(key, "loaded")
         else:
             missing.append((key, case))
     tasks = [(c.technique, c.plan_params, spec.settings) for _, c in missing]

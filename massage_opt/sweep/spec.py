@@ -174,8 +174,9 @@ class SweepSpec:
 
     @property
     def fingerprint(self) -> str:
-        """A hash of the settings and the case ids: a results folder belongs to one."""
-        return _digest([self.settings, [c.id for c in self.cases]])
+        """A hash of the settings and the set of case ids (not their order): a results
+        folder belongs to one."""
+        return _digest([self.settings, sorted(c.id for c in self.cases)])
 
     def case(self, case_id: str) -> Case:
         """The case of that id.
