@@ -12,6 +12,7 @@ depend on how many threads a library chose on that machine.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 from abc import ABC, abstractmethod
@@ -26,10 +27,16 @@ from massage_opt.errors import ConfigurationError, InvalidInput, UnknownName
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def one_thread() -> None:
-    """Cap the numerical libraries of this (fresh) process at one thread each."""
+def worker_setup() -> None:
+    """A fresh worker process: its numerical libraries on one thread each, and quiet (its
+    results are its records; what a case's run logs as a warning is in its record, and
+    PyBullet's banner is printed by C to the process's stdout)."""
     for name in THREAD_VARIABLES:
         os.environ[name] = "1"
+    logging.getLogger("massage_opt").setLevel(logging.ERROR)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
 
 
 class Engine(ABC):
@@ -81,7 +88,7 @@ class LocalEngine(Engine):
         if self._pool is None:  # one pool for the engine's life: workers keep their caches
             self._pool = ProcessPoolExecutor(
                 max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
-                initializer=one_thread,
+                initializer=worker_setup,
             )  # fmt: skip
         futures = {self._pool.submit(fn, *args): i for i, args in enumerate(tasks)}
         pending = set(futures)
@@ -174,4 +181,4 @@ def make_engine(name: str = "local", **options: Any) -> Engine:
     return cls(**options)
 
 
-__all__ = ["ENGINES", "Engine", "LocalEngine", "RayEngine", "make_engine", "one_thread"]
+__all__ = ["ENGINES", "Engine", "LocalEngine", "RayEngine", "make_engine", "worker_setup"]
