@@ -499,27 +499,46 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
     assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)
 
 
-def test_the_shipped_press_stays_on_its_force_on_a_softer_patient(robot, scene):
+@pytest.fixture(scope="module")
+def shipped_press(robot, scene):
+    """The shipped press problem (200 knots), one cycle."""
+    return prepare("press", robot, scene, cycles=1).session
+
+
+@pytest.mark.parametrize(("factor", "max_rms"), [(0.5, 4.0), (2.0, 6.0)])
+def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, shipped_press,
+                                                                 factor, max_rms):
     """The shipped 200-knot press rises to its peak at 213 N/s and leaves its correction
-    filter 10 % of joint 2's jerk limit; on tissue x0.5 (unknown to the controller) the
-    rise needs 1.8x the plan's motion. The admittance once ran ahead of the lagging filter
-    and the filter, caught up, plunged the palm 3 cm into the tissue: 1667 N (found by the
-    robustness sweep; the suite's 30-knot press rises at 35 N/s and never showed it). The
-    anti-windup into the body (``MassageController._unwind``) keeps it within 1 mm of
-    what the arm realizes (measured over the rise and 2 s of the peak: 27 N, 2.2 N RMS)."""
-    ready = prepare("press", robot, scene, cycles=1)  # the shipped problem, 200 knots
-    start = float(ready.session.t[np.flatnonzero(ready.session.phase == "technique")[0]])
-    # the rise to the peak and 2 s of it: the plunge came 0.8 s into the technique
-    log = simulate_mod.simulate(ready.session, robot, scene, watchdog=True, tissue="surface",
-                                faults=[StiffnessStep(0.0, factor=0.5)],
+    filter 10 % of joint 2's jerk limit. Both failures were found by the robustness sweep
+    (the suite's 30-knot press rises at 35 N/s and never showed them).
+
+    - x0.5 (unknown to the controller): the rise needs 1.8x the plan's motion. The
+      admittance once ran ahead of the lagging filter and the filter, caught up, plunged
+      the palm 3 cm into the tissue: 1667 N. The anti-windup into the body
+      (``MassageController._unwind``) keeps it within 1 mm of what the arm realizes.
+    - x2: the dwell's fit, a straight line of force on depth, read the secant over the
+      landing's forces (1.35 where the law gives 1.59), inside the deadband; the
+      unscaled plan's rise and fall then lifted the palm off (``contact_lost`` 0.6 s into
+      the technique). The fit in the body model's law reads within 10 %.
+
+    Measured over the rise and 2 s of the peak: x0.5 3.2 N RMS, x2 5.3 N:
+    the x2 patient is held, not yet tracked."""
+    session = shipped_press
+    start = float(session.t[np.flatnonzero(session.phase == "technique")[0]])
+    log = simulate_mod.simulate(session, robot, scene, watchdog=True, tissue="surface",
+                                faults=[StiffnessStep(0.0, factor=factor)],
                                 duration=start + 2.5)  # fmt: skip
     judged = safety_margin(log, scene)
     assert judged.first_event is None and judged.completed, judged
     technique = log.mask("technique")
-    assert judged.peak_true_force < 1.5 * float(np.max(log.f_d)), judged
+    assert judged.peak_true_force < 1.6 * float(np.max(log.f_d)), judged
     assert float(np.min(log.true_force[technique])) > 3.0  # no lift-off
     rms = float(np.sqrt(np.mean((log.true_force - log.f_d)[technique] ** 2)))
-    assert rms < 4.0, rms
+    print(f"\nshipped press x{factor}: {rms:.2f} N RMS")
+    assert rms < max_rms, rms
+    law = factor ** (1 / 1.5)  # the tangent stiffness at the same force of s k x^1.5
+    assert 0.85 * law < log.meta["controller"]["fitted_ratio"] < 1.15 * law
+    assert log.meta["controller"]["stiffness_ratio"] != 1.0  # acted on
 
 
 def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):

@@ -166,6 +166,21 @@ def local_run(tmp_path_factory, robot, scene, prepared):
     return run_sweep(spec, out, jobs=2, say=lines.append, sessions=given), lines
 
 
+def test_an_event_before_the_fault_is_a_false_trip():
+    """A stop after an injected fault is the outcome wanted; one before its onset (or
+    without a fault) is the controller's own failure, whatever the fault column says."""
+    from massage_opt.sweep.case import _failure
+
+    base = {"status": "ok", "margin": 150.0, "safety_events": 1, "first_event": "contact_lost",
+            "fault": "sensor_noise:at=1,factor=10"}  # fmt: skip
+    assert _failure({**base, "fault_t": 3.9, "first_event_t": 4.0}) == ""
+    early = _failure({**base, "fault_t": 3.9, "first_event_t": 3.58})
+    assert early.startswith("false trip: contact_lost at 3.58 s, before the fault")
+    assert _failure({**base, "fault": "", "fault_t": None, "first_event_t": 3.58}) != ""
+    assert _failure({**base, "margin": -1.0, "fault_t": 3.9, "first_event_t": 4.0}).startswith(
+        "force over the limit")
+
+
 @pytest.mark.xdist_group("sweep")
 def test_a_small_sweep_on_local_processes(local_run):
     result, lines = local_run
@@ -178,6 +193,8 @@ def test_a_small_sweep_on_local_processes(local_run):
         assert row["failure"] == "", row
     dropout = [r for r in result.rows if r["fault"]]
     assert dropout and all(r["first_event"] == "sensor_timeout" for r in dropout)
+    # the onset counts from the technique's start; the stop comes after it
+    assert all(r["fault_t"] > 1.0 and r["periods_to_stop"] > 0 for r in dropout)
     clean = [r for r in result.rows if not r["fault"]]
     assert all(r["safety_events"] == 0 and r["tracking_rms"] < 2.0 for r in clean)
     assert sum("] press-" in line for line in lines) == 2  # a progress line per case

@@ -101,9 +101,9 @@ ESTIMATE_SPREAD = 5e-4
 #: The estimated stiffness ratio to the body model's is kept within these [-].
 ESTIMATE_RANGE = (0.2, 5.0)
 #: A fitted ratio within this factor of 1 is the fit's own error, not another patient, and
-#: changes nothing [-]: on the nominal tissue the fit reads 0.86 (the shipped 200-knot
-#: press) to 1.01 (30 knots), and acting on 0.86 costs the press 1.2 N of tracking.
-ESTIMATE_DEADBAND = 1.5
+#: changes nothing [-]: the shipped 200-knot press's fit reads 0.94 on the nominal tissue
+#: and 0.91-0.95 of the law on x0.3-x2, so a x2 patient (1.45) is acted on.
+ESTIMATE_DEADBAND = 1.3
 #: A re-tare that moved the zero by less than this [N] is not applied: the approach is
 #: still decelerating there, and the payload's inertia, removed with the *planned*
 #: acceleration, leaves about 0.3 N (measured) that is not the sensor's.
@@ -599,8 +599,8 @@ class MassageController:
 
     def _schedule(self, t: float) -> None:
         """At the end of the contact dwell: the tissue's tangent stiffness from the dwell's
-        samples (least squares of force on the measured depth), as a ratio to the body
-        model's at the dwell's force; the admittance's mass and damping are scaled by it
+        samples (least squares of the body model's law on the measured depth), as a ratio
+        to the body model's at the same force; the admittance's mass and damping are scaled by it
         (the loop's dynamics then stay those it was tuned for) and the plan's indentation
         is corrected for it (:meth:`_feed_forward`)."""
         x, f = (np.array(v) for v in zip(*self._dwell_fit.values(), strict=True))
@@ -608,10 +608,16 @@ class MassageController:
         if keep.sum() < 5 or np.ptp(x[keep]) < ESTIMATE_SPREAD or self.region is None:
             self.stiffness_ratio = 1.0
             return
-        slope = float(np.polyfit(x[keep], f[keep], 1)[0])
+        # The body model's law F = k x^n, fitted as f^(1/n) = (r k)^(1/n) (x - x0): linear
+        # in x whatever the unknown skin position x0, and exact over the whole range of the
+        # dwell's forces. A straight line of f on x would read the secant over the landing's
+        # lower forces, not the tangent at the dwell's: 0.85-0.91 of the law on every
+        # patient (the shipped press on x2: 1.35, where the law gives 1.59).
         tissue = self.scene.region(self.region).tissue
-        nominal = tissue.static_stiffness(tissue.depth_for_force(self._dwell_force))
-        ratio = float(np.clip(slope / nominal, *ESTIMATE_RANGE))
+        slope = float(np.polyfit(x[keep], f[keep] ** (1.0 / tissue.exponent), 1)[0])
+        # The tangent stiffness at the same force is r^(1/n) times the model's.
+        ratio = float(np.clip(max(slope, 0.0) / tissue.stiffness ** (1.0 / tissue.exponent),
+                              *ESTIMATE_RANGE))  # fmt: skip
         self._dwell_fit = {}
         self.fitted_ratio = ratio
         self._dwell_depth = self._depth_of(self._dwell_force, self.region)
@@ -623,8 +629,8 @@ class MassageController:
         self.admittance.damping *= ratio
         if self.learner is not None:  # its force-to-offset gain too
             self.learner.k_nominal *= ratio
-        log.info("t = %.2f s: tissue %.2f x the body model's (%.0f N/mm over %.1f mm); "
-                 "admittance scaled", t, ratio, slope / 1e3, 1e3 * np.ptp(x[keep]))  # fmt: skip
+        log.info("t = %.2f s: tissue %.2f x the body model's (tangent, over %.1f mm); "
+                 "admittance scaled", t, ratio, 1e3 * np.ptp(x[keep]))  # fmt: skip
 
     def _depth_of(self, force: float, region: str | None) -> float:
         """The body model's static indentation [m] for ``force`` [N] in ``region`` (the

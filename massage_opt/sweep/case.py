@@ -37,7 +37,8 @@ COLUMNS = (
     "id", "technique", *PARAMETERS, "plan", "region", "status", "failure", "error",
     "cells", "cells_plate", "cells_wrist", "cells_f_d",
     "tracking_rms", "tracking_max", "peak_true_force", "peak_time", "margin", "limit",
-    "limit_region", "safety_events", "first_event", "first_event_t", "periods_to_stop",
+    "limit_region", "fault_t", "safety_events", "first_event", "first_event_t",
+    "periods_to_stop",
     "completed", "simulated_time", "real_time_factor", "wall_time",
 )  # fmt: skip
 
@@ -47,7 +48,8 @@ TIMING = ("real_time_factor", "wall_time")
 #: Units of the record's quantities.
 UNITS = {"peak_force": "N", "mean_force": "N", "period": "s", "tracking_rms": "N",
          "tracking_max": "N", "peak_true_force": "N", "peak_time": "s", "margin": "N",
-         "limit": "N", "first_event_t": "s", "simulated_time": "s", "wall_time": "s"}  # fmt: skip
+         "limit": "N", "fault_t": "s", "first_event_t": "s", "simulated_time": "s",
+         "wall_time": "s"}  # fmt: skip
 
 
 @functools.lru_cache(maxsize=1)
@@ -133,7 +135,7 @@ def run_case(case: Case, session: Trajectory, settings: Mapping[str, Any],
 
     The patient's tissue is scaled from the start (``tissue_scale``, unknown to the
     controller), the faults come at their onsets after the technique's start, and the run
-    is judged on the true tissue force from the first fault's onset (or from the start).
+    is judged on the true tissue force over the whole run.
 
     Args:
         case: The case.
@@ -147,9 +149,10 @@ def run_case(case: Case, session: Trajectory, settings: Mapping[str, Any],
         The record: the case's parameters, the cells within tolerance of Table I (headline:
         the lower of plate and wrist on the whole technique phase; the desired force's
         beside it), the plate's tracking error, the peak true force, its margin to the
-        region's limit, the safety events, and the run's timing. ``failure`` says why the
-        case failed ("" if it did not): an error, a negative margin, or a safety event in a
-        case without an injected fault (a false trip).
+        region's limit, the first fault's onset, the safety events, and the run's timing.
+        ``failure`` says why the case failed ("" if it did not): an error, a negative
+        margin, or a safety event before the first injected fault or in a case without one
+        (a false trip).
     """
     t0 = time.perf_counter()
     record: dict[str, Any] = dict.fromkeys(COLUMNS)
@@ -190,15 +193,19 @@ def _judged(log: RunLog, scene: Scene, fault_at: float | None) -> dict[str, Any]
         tracking = result.tracking.get("plate")
         if tracking is not None:
             out.update(tracking_rms=tracking.rms, tracking_max=tracking.max)
-    margin = safety_margin(log, scene, fault_at=fault_at)
+    margin = safety_margin(log, scene)  # the whole run: a patient can hurt before a fault
     safety = [e for e in log.events if e.get("kind") == "safety"]
     first = safety[0] if safety else None
+    periods = None  # from the fault to the first event (negative: the event came first)
+    if first is not None and fault_at is not None:
+        periods = int(round((float(first["t"]) - fault_at) / float(log.period)))
     out.update(
         peak_true_force=margin.peak_true_force, peak_time=margin.peak_time,
         margin=margin.margin, limit=margin.limit, limit_region=margin.region,
-        safety_events=len(safety), first_event=first["cause"] if first else "",
+        fault_t=fault_at, safety_events=len(safety),
+        first_event=first["cause"] if first else "",
         first_event_t=float(first["t"]) if first else None,
-        periods_to_stop=margin.periods_to_stop, completed=margin.completed,
+        periods_to_stop=periods, completed=margin.completed,
         simulated_time=log.meta.get("simulated_time"),
         real_time_factor=log.meta.get("real_time_factor"),
     )  # fmt: skip
@@ -213,8 +220,11 @@ def _failure(record: Mapping[str, Any]) -> str:
         return "no finite force margin"
     if margin <= 0:
         return f"force over the limit (margin {margin:.1f} N)"
-    if record["safety_events"] and not fault_specs(record.get("fault") or "none"):
-        return f"false trip: {record['first_event']} at {record['first_event_t']:.2f} s"
+    fault_t = record.get("fault_t")
+    if record["safety_events"] and (fault_t is None or record["first_event_t"] < fault_t):
+        before = "" if fault_t is None else f", before the fault at {fault_t:.2f} s"
+        return (f"false trip: {record['first_event']} at {record['first_event_t']:.2f} s"
+                f"{before}")
     return ""
 
 
