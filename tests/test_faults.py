@@ -359,8 +359,10 @@ def test_intermittent_dropouts_hold_the_last_sample_part_of_each_period():
 def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
     """A body moving up into the palm mid-press: the offline envelope (the watchdog, the
     stop at the arm's full limits and the tissue law) gives the speed below which the stop
-    keeps the true force under the lumbar region's 210 N; in PyBullet a body at half of it
-    stays well under, one at 1.25 times it goes over, as the envelope says it must."""
+    alone keeps the true force under the lumbar region's 210 N. It is a lower bound: in
+    PyBullet the admittance gives way as well, so a body at 1.25 times it stays under
+    (before the correction filter stopped backing joints up for a run-up: 237 N), and one
+    at 5 times it (0.35 m/s) goes over."""
     from massage_opt.control.envelope import body_speed_envelope
     from massage_opt.model.geometry import ToolOnBody
 
@@ -374,15 +376,16 @@ def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
         traj.q[int(round(PRESS_FAULT_AT / PERIOD))]
     ).normal
     peaks = {}
-    for factor in (0.5, 1.25):
+    for factor in (0.5, 1.25, 5.0):
         v = factor * envelope.speed
         shift = BodyShift(PRESS_FAULT_AT, offset=0.04 * normal, ramp=0.04 / v)
         log, _ = run(setup, "press", [shift], PRESS_FAULT_AT + 0.04 / v + 0.4)
         judged = safety_margin(log, scene, limits, fault_at=PRESS_FAULT_AT)
         assert np.all(np.isfinite(log.q_command))
         peaks[factor] = judged.peak_true_force
-    assert peaks[0.5] < 0.5 * 210.0, peaks  # measured: 53 N
-    assert peaks[1.25] > 210.0, peaks  # measured: 237 N: outside the envelope
+    assert peaks[0.5] < 0.5 * 210.0, peaks  # measured: 57 N
+    assert peaks[1.25] < 0.8 * 210.0, peaks  # measured: 90 N, under the trip
+    assert peaks[5.0] > 210.0, peaks  # measured: 589 N
     with pytest.raises(InvalidInput, match="in contact"):
         body_speed_envelope(traj, robot, scene, 0.0)  # the approach: nothing to press on
     with pytest.raises(InvalidInput, match="within the run"):
@@ -468,10 +471,10 @@ force = 250.0
 
 def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
     """Tissue x0.3 and x3 from the start, unknown to the controller: over the contact
-    dwell it fits the tissue's tangent stiffness (force on the measured depth), scales the
-    admittance by its ratio to the body model's and corrects the plan's indentation, so
-    the press tracks f_d on the true force within a few times the nominal error (before
-    the estimate: 1.76 N and 1.04 N RMS against 0.19 N)."""
+    dwell it fits the tissue's tangent stiffness (the body model's law on the measured
+    depth), scales the admittance by its ratio to the body model's and corrects the plan's
+    indentation, so the press tracks f_d on the true force within a few times the nominal
+    error (before the estimate: 1.76 N and 1.04 N RMS against 0.19 N)."""
     from massage_opt.sim.faults import parse_fault
 
     def tracking(log):
@@ -494,8 +497,10 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
         # s^(2/3) times: 0.45 and 2.08 (the palm's contact is not exactly the law)
         assert 0.75 * expected < ratio < 1.25 * expected, (scale, ratio)
         assert float(np.min(log.true_force[log.mask("technique")])) > 3.0  # no lift-off
-        out[scale] = tracking(log)
-    print(f"\ntracking RMS [N]: nominal {nominal:.2f}, {out}")
+        out[scale] = (tracking(log), log.meta["controller"]["fitted_ratio"])
+    print(f"\nnominal: {nominal:.2f} N RMS, fit {settings['fitted_ratio']:.2f}; "
+          f"(RMS, fit) by scale: {out}")
+    out = {scale: rms for scale, (rms, _) in out.items()}
     assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)
 
 
@@ -539,6 +544,26 @@ def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, s
     law = factor ** (1 / 1.5)  # the tangent stiffness at the same force of s k x^1.5
     assert 0.85 * law < log.meta["controller"]["fitted_ratio"] < 1.15 * law
     assert log.meta["controller"]["stiffness_ratio"] != 1.0  # acted on
+
+
+def test_a_slow_body_rise_under_the_shipped_press_is_given_way_to(robot, scene, shipped_press):
+    """The body rises 2 cm into the palm at 0.04 m/s, 1 s into the shipped press (the
+    robustness sweep's case, inside the stop's envelope). The admittance retracts 34 mm in
+    0.3 s; the correction filter once asked joint 2, with 10 % of its jerk left, to reach
+    the running target's velocity too, and Ruckig backed it up for a run-up period after
+    period: the commanded palm went 9 mm *into* the body and the force reached 244 N
+    (lumbar limit 210 N). Now the arm gives way and the force stays under the trip."""
+    session = shipped_press
+    start = float(session.t[np.flatnonzero(session.phase == "technique")[0]])
+    shift = BodyShift(start + 1.0, offset=(0.0, 0.0, 0.02), ramp=0.5)
+    log = simulate_mod.simulate(session, robot, scene, watchdog=True, tissue="surface",
+                                faults=[shift], duration=start + 2.2)  # fmt: skip
+    judged = safety_margin(log, scene)
+    assert judged.peak_true_force < 0.8 * judged.limit, judged  # under the 168 N trip
+    rising = (log.t >= shift.at) & (log.t <= shift.at + shift.ramp)
+    # the palm moves out of the body while it rises (world z up is out of the lumbar)
+    z = log.tool_pose[rising, 2]
+    assert z[-1] > z[0] + 0.005, (z[0], z[-1])
 
 
 def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):

@@ -88,6 +88,9 @@ RELEASE_TIME = 0.1
 #: Largest lead [m] of the admittance's offset over the offset the arm realizes
 #: (:meth:`MassageController._unwind`).
 WINDUP = 1e-3
+#: A correction's joint further behind its target than this much of the target's motion
+#: [s] is sent the target's position only, not its velocity (:meth:`_joint_command`).
+CATCH_UP = 0.05
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
 #: Planned clearance under which a measured force is taken as contact [m].
@@ -542,6 +545,18 @@ class MassageController:
         limit = self.correction_limits.velocity
         rate = np.clip((correction - self._correction_prev) / self.period, -limit, limit)
         self._correction_prev = correction
+        current = self._filter.state
+        if current is not None and np.any(np.abs(correction - current.q)
+                                          > np.abs(rate) * CATCH_UP + 1e-4):  # fmt: skip
+            # A joint further behind than it can catch up: asked to reach the running
+            # target's velocity as well, Ruckig backs a jerk-starved joint up for a
+            # run-up, period after period. The shipped press's joint 2 (10 % of its jerk
+            # left) then ran away from its target while joint 4 followed its own, and a
+            # retract of 34 mm came out as a plunge of 9 mm into a body rising at
+            # 0.04 m/s (244 N). Sent the position alone, every joint heads for it and
+            # arrives with the others (Ruckig's time synchronization). 1e-4 rad: a joint
+            # at rest on its target.
+            rate = np.zeros_like(rate)
         try:
             state = self._filter.step(correction, rate)
         except SolverFailure:  # Ruckig's rare numerical failure near zero: restart there
