@@ -615,9 +615,9 @@ class MassageController:
     def _schedule(self, t: float) -> None:
         """At the end of the contact dwell: the tissue's tangent stiffness from the dwell's
         samples (least squares of the body model's law on the measured depth), as a ratio
-        to the body model's at the same force; the admittance's mass and damping are scaled by it
-        (the loop's dynamics then stay those it was tuned for) and the plan's indentation
-        is corrected for it (:meth:`_feed_forward`)."""
+        to the body model's at the same force; the admittance's mass and damping are
+        scaled by it (the loop's dynamics then stay those it was tuned for) and the plan's
+        indentation is corrected for it (:meth:`_feed_forward`)."""
         x, f = (np.array(v) for v in zip(*self._dwell_fit.values(), strict=True))
         keep = f > CONTACT_FORCE
         if keep.sum() < 5 or np.ptp(x[keep]) < ESTIMATE_SPREAD or self.region is None:
