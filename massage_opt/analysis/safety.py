@@ -89,11 +89,8 @@ def safety_margin(
     margins = np.array([limit_of[r] for r in regions]) - force[rows]
     worst = int(np.argmin(margins))
     peak = int(rows[np.argmax(force[rows])])
-    safety = [e for e in log.events if e.get("kind") == "safety"]
-    first = safety[0] if safety else None
-    periods = None
-    if first is not None and fault_at is not None:
-        periods = int(round((float(first["t"]) - float(fault_at)) / float(log.period)))
+    first = _first_safety_event(log)
+    periods = None if fault_at is None else periods_to_stop(log, fault_at)
     stopped = bool(np.any(np.asarray(log.phase) == "protective_stop"))
     return SafetyMargin(
         peak_true_force=float(force[peak]), peak_time=float(t[peak]),
@@ -103,6 +100,20 @@ def safety_margin(
     )  # fmt: skip
 
 
+def _first_safety_event(log: Any) -> dict[str, Any] | None:
+    """The run's first safety event (a run-log event dict), or None."""
+    return next((e for e in log.events if e.get("kind") == "safety"), None)
+
+
+def periods_to_stop(log: Any, fault_at: float) -> int | None:
+    """Control periods from ``fault_at`` [s] to the run's first safety event (negative if
+    the event came first; None without one)."""
+    first = _first_safety_event(log)
+    if first is None:
+        return None
+    return int(round((float(first["t"]) - float(fault_at)) / float(log.period)))
+
+
 def _region(scene: Scene, x: float, y: float, strictest: str) -> str:
     try:
         return scene.region_at(x, y).name
@@ -110,4 +121,4 @@ def _region(scene: Scene, x: float, y: float, strictest: str) -> str:
         return strictest
 
 
-__all__ = ["SafetyMargin", "safety_margin"]
+__all__ = ["SafetyMargin", "periods_to_stop", "safety_margin"]

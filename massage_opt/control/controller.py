@@ -560,7 +560,6 @@ class MassageController:
         try:
             state = self._filter.step(correction, rate)
         except SolverFailure:  # Ruckig's rare numerical failure near zero: restart there
-            current = self._filter.state
             state = self._filter.reset(np.asarray(current[0]) if current is not None
                                        else correction)  # fmt: skip
         # the offset the filtered correction realizes: its share of the commanded one

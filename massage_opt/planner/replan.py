@@ -116,21 +116,11 @@ class Replanner:
         self.solves = 0
         self.fallbacks = 0
 
-    def request(
-        self,
-        *,
-        period: float | None = None,
-        amplitude: float | None = None,
-        peak_force: float | None = None,
-        mean_force: float | None = None,
-        target: str | None = None,
-    ) -> Problem:
-        """The last request with these values changed (validated like a problem file):
-        ``period`` of the arm's cycle [s], ``amplitude`` [m] (the beat's stroke, the push's
-        half stroke), ``peak_force`` and ``mean_force`` [N], ``target`` (a target of the
-        scene; the region follows it)."""
-        return changed(self.problem, self.scene, period=period, amplitude=amplitude,
-                       peak_force=peak_force, mean_force=mean_force, target=target)  # fmt: skip
+    def request(self, **changes: Any) -> Problem:
+        """The last request with ``changes`` (the keywords of :func:`changed`: ``period``,
+        ``amplitude``, ``peak_force``, ``mean_force``, ``target``), validated like a
+        problem file."""
+        return changed(self.problem, self.scene, **changes)
 
     def plan(self, **changes: Any) -> Plan:
         """Plan the last request with ``changes`` (those of :meth:`request`): a warm solve

@@ -18,7 +18,7 @@ import numpy as np
 
 from massage_opt._io import jsonable
 from massage_opt.analysis.evaluate import evaluate_run
-from massage_opt.analysis.safety import safety_margin
+from massage_opt.analysis.safety import periods_to_stop, safety_margin
 from massage_opt.errors import InvalidInput, MassageOptError
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
@@ -195,17 +195,15 @@ def _judged(log: RunLog, scene: Scene, fault_at: float | None) -> dict[str, Any]
             out.update(tracking_rms=tracking.rms, tracking_max=tracking.max)
     margin = safety_margin(log, scene)  # the whole run: a patient can hurt before a fault
     safety = [e for e in log.events if e.get("kind") == "safety"]
-    first = safety[0] if safety else None
-    periods = None  # from the fault to the first event (negative: the event came first)
-    if first is not None and fault_at is not None:
-        periods = int(round((float(first["t"]) - fault_at) / float(log.period)))
+    first = margin.first_event
     out.update(
         peak_true_force=margin.peak_true_force, peak_time=margin.peak_time,
         margin=margin.margin, limit=margin.limit, limit_region=margin.region,
         fault_t=fault_at, safety_events=len(safety),
         first_event=first["cause"] if first else "",
         first_event_t=float(first["t"]) if first else None,
-        periods_to_stop=periods, completed=margin.completed,
+        periods_to_stop=None if fault_at is None else periods_to_stop(log, fault_at),
+        completed=margin.completed,
         simulated_time=log.meta.get("simulated_time"),
         real_time_factor=log.meta.get("real_time_factor"),
     )  # fmt: skip
