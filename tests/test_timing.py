@@ -15,6 +15,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from massage_opt.control.controller import correction_room
 from massage_opt.errors import FileFormatError, InexactTiming, InfeasibleTechnique, InvalidInput
 from massage_opt.model.limits import JointLimits
 from massage_opt.planner.plan import PlanInfo
@@ -345,6 +346,28 @@ def test_online_filter_keeps_streamed_commands_within_limits(case, seed):
         if np.allclose(state.q, target, atol=1e-12, rtol=0):
             break
     np.testing.assert_allclose(state.q, target, atol=1e-12)
+
+
+def test_online_filter_takes_new_limits_and_keeps_within_them():
+    """The controller's correction filter gets the room the plan leaves at each sample
+    (``OnlineFilter.set_limits``): a move after the change keeps the new limits at every
+    step, a state beyond them is braked back, and limits of another arm are refused."""
+    wide, narrow = make_limits(n=3), make_limits(n=3, v=0.5, a=2.0, j=20.0)
+    filt = OnlineFilter(wide, PERIOD)
+    filt.reset(np.zeros(3))
+    for _ in range(20):  # under way at the wide limits
+        filt.step(np.full(3, 2.0))
+    assert np.max(np.abs(filt.state.dq)) > narrow.velocity[0]
+    filt.set_limits(narrow)
+    assert filt.limits is narrow
+    states = [filt.step(np.full(3, 2.0)) for _ in range(1500)]
+    dq = np.abs(np.array([s.dq for s in states]))
+    # braked back within the new velocity limit, then kept there to the target
+    inside = np.flatnonzero(np.all(dq <= narrow.velocity * (1 + 1e-9), axis=1))
+    assert inside.size and np.all(np.diff(inside) == 1) and inside[-1] == len(states) - 1
+    np.testing.assert_allclose(states[-1].q, 2.0, atol=1e-9)
+    with pytest.raises(InvalidInput, match="3 joints"):
+        filt.set_limits(make_limits(n=2))
 
 
 def test_online_filter_needs_reset():
@@ -744,3 +767,34 @@ def test_a_retimed_plan_samples_its_desired_force_exactly(plans, robot):
     assert traj.f_d.max() == pytest.approx(fine.max(), abs=0.05)
     # between the knots: more than their interpolation shows
     assert fine.max() > np.interp(np.linspace(0.0, plan.t[-1], 100001), plan.t, plan.f_d).max()
+
+
+# -- the controller's room -----------------------------------------------------------------
+def test_the_correction_room_is_what_the_plan_leaves_ahead():
+    """``correction_room``: at each contact sample the plan's use of a joint over the next
+    lookahead plus the room is the limit (the room at least its floor), a plan at rest far
+    from any motion leaves the whole limit, and ``whole()`` is the least room."""
+    n, k = 2, 400
+    t = np.arange(k) * PERIOD
+    moving = (t >= 2.0) & (t < 2.4)
+    ddq = np.where(moving[:, None], 3.0 * np.sin(2 * np.pi * (t[:, None] - 2.0) / 0.4), 0.0)
+    ddq = ddq * np.ones(n)
+    dq = np.cumsum(ddq, axis=0) * PERIOD
+    q = np.cumsum(dq, axis=0) * PERIOD
+    traj = Trajectory(t=t, q=q, dq=dq, ddq=ddq, f_d=np.full(k, 20.0),
+                      phase=np.array(["technique"] * k), period=PERIOD,
+                      joint_names=("a", "b"))  # fmt: skip
+    limits = make_limits(n=n, a=4.0)
+    room = correction_room(limits, traj, floor=0.1, lookahead=0.3)
+    assert room.acceleration.shape == (k, n)
+    ahead = int(round(0.3 / PERIOD))
+    for i in range(k):
+        used = np.abs(ddq[i:i + ahead + 1]).max(axis=0)
+        expected = np.maximum(limits.acceleration - used, 0.1 * limits.acceleration)
+        np.testing.assert_allclose(room.acceleration[i], expected, atol=1e-12)
+    rest = t < 2.0 - 0.31  # more than the lookahead before the motion
+    np.testing.assert_allclose(room.acceleration[rest], limits.acceleration[0])
+    assert np.all(room.acceleration[t < 2.0][-10:] < limits.acceleration[0])  # it looks ahead
+    whole = room.whole()
+    np.testing.assert_allclose(whole.acceleration, room.acceleration.min(axis=0))
+    assert whole.acceleration[0] == pytest.approx(1.0, abs=0.05)  # 4 - max|ddq| of 3

@@ -91,6 +91,17 @@ WINDUP = 1e-3
 #: A correction's joint further behind its target than this much of the target's motion
 #: [s] is sent the target's position only, not its velocity (:meth:`_joint_command`).
 CATCH_UP = 0.05
+#: How far ahead the correction's room looks at the plan's use of the joints [s]
+LOOKAHEAD = 0.3
+#: Over the contact dwell from :data:`PROBE_SPAN` ``[0]`` to ``[1]`` of it, the force
+#: loop's reference dips by this fraction and returns (a sin^2 bump; the rest of the dwell
+#: lets the force settle before the technique), so that the tissue fit
+#: (:meth:`MassageController._schedule`) spans a known range of forces. Without it the
+#: fit read whatever spread the landing's transient left: none on the shipped press on
+#: x2 once its filter had the room to settle at once, and from run to run 1.5-3.05 on
+#: the suite's push on x3 (the law: 2.08).
+PROBE = 0.3
+PROBE_SPAN = (0.4, 0.85)
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
 #: Planned clearance under which a measured force is taken as contact [m].
@@ -264,7 +275,20 @@ class MassageController:
         # Ruckig filter would lag (a time-optimal move to each next state is not the plan).
         # So the filter smooths the controller's correction only, within the headroom the
         # plan leaves: plan + correction then stays within the joint limits.
-        self.correction_limits = correction_limits(robot.limits, session)
+        # In the technique a tool that stays on its spot (press, vibrate) gets the room
+        # the plan leaves at each sample. Elsewhere, and for a stroke or a strike, the
+        # least room of the session. Given more, the push's correction followed its
+        # profile's lift-off dips and rang (22 N bursts on x0.3 tissue, against 6 N); and
+        # the dwell's tissue fit reads the landing's transient: landed with the full room
+        # the shipped press on x2 settled within 0.3 mm, too little spread to fit.
+        self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
+        dwell = np.flatnonzero(session.phase == "contact")
+        self._dwell = (int(dwell[0]), int(dwell[-1])) if dwell.size else (0, -1)
+        self._room = correction_room(robot.limits, session)
+        self.correction_limits = self._room.whole()
+        self._room_k = -1
+        self._shift = np.zeros(robot.nq)  # the feed-forward in the reference [rad]
+        self._dshift = np.zeros(robot.nq)
         self._filter = OnlineFilter(self.correction_limits, self.period)
         self._filter.reset(np.zeros(robot.nq))
         self._correction_prev = np.zeros(robot.nq)
@@ -343,8 +367,23 @@ class MassageController:
             return f_ctrl
         traj = self.session
         ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
-        then = float(traj.f_d[ks])
+        then = float(traj.f_d[ks]) * self._probe(ks)
         return then if then > 0.0 else f_ctrl
+
+    def _probe(self, k: int) -> float:
+        """The factor on the desired force at sample ``k``: the dwell's probe
+        (:data:`PROBE`), 1 elsewhere and for a strike or a vibration (no tissue fit)."""
+        first, last = self._dwell
+        start, end = (first + f * (last - first) for f in PROBE_SPAN)
+        if self.beat is not None or self._vibration or not start <= k <= end:
+            return 1.0
+        return 1.0 - PROBE * math.sin(math.pi * (k - start) / max(end - start, 1.0)) ** 2
+
+    def _probing(self, stamp: float) -> bool:
+        """Whether the sensor sample taken at ``stamp`` [s] is in the dwell's probe: the
+        tissue fit's data (the landing's transient is over by then)."""
+        first, last = self._dwell
+        return stamp / self.period >= first + PROBE_SPAN[0] * (last - first)
 
     # ---------------------------------------------------------------------------- a period
     def step(self, obs: Observation, f_d: float | None = None) -> Command:
@@ -410,20 +449,35 @@ class MassageController:
         # (not vibrate: its hold loop follows the period-averaged force, and the module,
         # not the arm, makes the oscillation)
         if (phase == "contact" and self.beat is None and not self._vibration
-                and obs.wrist_stamp is not None and obs.q is not None and active):  # fmt: skip
+                and obs.wrist_stamp is not None and obs.q is not None and active
+                and self._probing(obs.wrist_stamp)):  # fmt: skip
             # the measured tool depth along the normal (the arm lags its command)
             here = self._on_body.contact(obs.q)
             self._dwell_fit[float(obs.wrist_stamp)] = (-here.height * float(here.normal[2]), f_e)
             self._dwell_force = f_d
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
-        x_ff = self._feed_forward(f_d, planned.region) if phase == "technique" else 0.0
+        # A stroke's depth is not corrected by the fit: on the suite's patch layer the
+        # push's fit reads 1.46x the law on every patient (the press's: 0.9-1.0x), and
+        # the correction then made the nominal push worse (8.4 N RMS against 6.9 N) and
+        # lifted the palm off on x3 tissue. Its admittance is still scaled.
+        x_ff = (self._feed_forward(f_d, planned.region)
+                if phase == "technique" and self._on_the_spot else 0.0)  # fmt: skip
         x_learn = x_ff
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
             x_learn += self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
+        # On a stiffer patient the feed-forward takes back part of the plan's own
+        # indentation: plan and feed-forward together use less of each joint than the
+        # plan, so they go out unfiltered, and the filter, which has only what the plan
+        # leaves (the shipped press's joint 2: 10 % of its jerk at the peak's rise), is
+        # left the admittance's correction. Filtered, the feed-forward lagged the rise by
+        # 4 mm: 77 N for 39 N on x3 tissue, and the palm lifted off after it. Not for a
+        # stroke: its feed-forward steps where the region's law changes and at its
+        # profile's lift-off dips, and unfiltered those steps tripped the force rate.
+        base = x_ff if self._on_the_spot and (self.stiffness_ratio or 1.0) > 1.0 else 0.0
         q_send, dq_send, ddq_send = self._joint_command(
-            q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle
+            k, q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle, base
         )
         if active and self.beat is None:
             self._unwind(x_learn)
@@ -531,18 +585,38 @@ class MassageController:
         return (True, self._vib_frequency, stroke)
 
     def _joint_command(
-        self, q_ref: np.ndarray, dq_ref: np.ndarray, ddq_ref: np.ndarray, offset: float,
-        normal: np.ndarray, angle: float = 0.0,
+        self, k: int, q_ref: np.ndarray, dq_ref: np.ndarray, ddq_ref: np.ndarray, offset: float,
+        normal: np.ndarray, angle: float = 0.0, base: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-        """The plan plus the offset along the pressing direction (and the beat's turn
-        [rad] about the stroke's x axis), through the filter: position, velocity and
-        acceleration of the command."""
+        """The plan plus the offset [m] along the pressing direction (and the beat's turn
+        [rad] about the stroke's x axis): position, velocity and acceleration of the
+        command. The part ``base`` [m] of the offset goes into the reference as it is; the
+        rest goes through the filter, within the room the plan leaves at sample ``k``."""
+        if self._on_the_spot and k != self._room_k and k >= self._tech_start:
+            self._room_k = k
+            self._filter.set_limits(self._room.at(k))
+        inward = self._R_base.T @ (-normal)
         turn = angle * self._turn_axis if angle != 0.0 else None
-        q_cmd = self._ik.solve(q_ref, offset * (self._R_base.T @ (-normal)), turn)
+        q_cmd = self._ik.solve(q_ref, offset * inward, turn)
+        shift = (self._ik.solve(q_ref, base * inward) - q_ref) if base != 0.0 else self._zeros
+        moved = shift - self._shift
+        if moved.any() and (base == 0.0 or not self._shift.any()):
+            # the reference's part starts or ends: the filter takes the difference over,
+            # so the command goes on without a step
+            state = self._filter.state
+            if state is not None:
+                self._filter.reset(state.q - moved, state.dq, state.ddq)
+            self._correction_prev = self._correction_prev - moved
+            dshift = self._zeros
+        else:
+            dshift = moved / self.period
+        ddshift = (dshift - self._dshift) / self.period
+        self._shift, self._dshift = shift, dshift
+        q_ref, dq_ref, ddq_ref = q_ref + shift, dq_ref + dshift, ddq_ref + ddshift
         correction = q_cmd - q_ref
         # target velocity of the correction: Ruckig then tracks the moving offset instead
         # of stopping at each period's value (a stop at every step is a lag)
-        limit = self.correction_limits.velocity
+        limit = self._filter.limits.velocity
         rate = np.clip((correction - self._correction_prev) / self.period, -limit, limit)
         self._correction_prev = correction
         current = self._filter.state
@@ -566,7 +640,7 @@ class MassageController:
         # (the IK is linear in a small offset)
         size = float(correction @ correction)
         share = float(np.asarray(state[0]) @ correction) / size if size > 1e-18 else 1.0
-        self._realized = share * offset
+        self._realized = base + share * (offset - base)
         return (q_ref + np.asarray(state[0]), dq_ref + np.asarray(state[1]),
                 ddq_ref + np.asarray(state[2]))  # fmt: skip
 
@@ -718,36 +792,81 @@ def _tare_end(session: Trajectory, on_body: ToolOnBody, first_contact: int) -> i
     return k
 
 
-def correction_limits(
-    limits: JointLimits, traj: Trajectory, floor: float = 0.1, span: float = 0.5
-) -> JointLimits:
-    """Joint limits for the controller's correction: what the plan leaves of each limit
-    (at least ``floor`` of it), the correction itself within +-``span`` [rad].
+@dataclass(frozen=True)
+class CorrectionRoom:
+    """What the plan leaves the controller's correction, per session sample.
 
-    Velocity, acceleration and jerk of the plan are its sampled peaks over the contact
-    samples (jerk by finite differences of the acceleration), so ``plan + correction``
-    respects ``limits`` where the controller acts; outside contact the correction decays
-    to zero.
+    Attributes:
+        velocity: Room per sample and joint (K, n) [rad/s].
+        acceleration: Room (K, n) [rad/s^2].
+        jerk: Room (K, n) [rad/s^3].
+        span: Bound of the correction itself [rad].
+        names: Joint names.
     """
 
-    def room(limit: np.ndarray, used: np.ndarray | float) -> np.ndarray:
-        return np.maximum(limit - used, floor * limit)
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    span: float
+    names: tuple[str, ...]
 
-    # The correction acts where the plan is in contact; the approach and retract (often at
-    # the limits) would leave it almost no room.
+    def at(self, k: int) -> JointLimits:
+        """The correction's limits at sample ``k``."""
+        n = self.velocity.shape[1]
+        return JointLimits(np.full(n, -self.span), np.full(n, self.span), self.velocity[k],
+                           self.acceleration[k], self.jerk[k], self.names)  # fmt: skip
+
+    def whole(self) -> JointLimits:
+        """The least room over the session: limits that hold at every sample."""
+        n = self.velocity.shape[1]
+        return JointLimits(np.full(n, -self.span), np.full(n, self.span),
+                           self.velocity.min(axis=0), self.acceleration.min(axis=0),
+                           self.jerk.min(axis=0), self.names)  # fmt: skip
+
+
+def correction_room(
+    limits: JointLimits, traj: Trajectory, floor: float = 0.1, span: float = 0.5,
+    lookahead: float = LOOKAHEAD,
+) -> CorrectionRoom:  # fmt: skip
+    """What the plan leaves of each joint limit for the controller's correction at each
+    sample (at least ``floor`` of it), the correction itself within +-``span`` [rad].
+
+    The plan's velocity, acceleration and jerk (finite differences of the acceleration)
+    count on the contact samples, over the next ``lookahead`` [s]: so ``plan +
+    correction`` respects ``limits`` where the controller acts, and the filter has that
+    long to brake to a room that shrinks. Outside contact the correction decays to zero,
+    and the approach and retract (often at the limits) would leave it almost no room.
+    The shipped press leaves joint 2 10 % of its jerk at its peak's rise and most of it
+    elsewhere. With that 10 % over the whole cycle, the correction on x0.3 tissue could
+    not follow the release after the peak, and the palm lifted off in the third cycle.
+    """
     used = traj.f_d > 0
     if used.sum() < 2:
         used = np.ones(traj.n_samples, dtype=bool)
-    dq, ddq = traj.dq[used], traj.ddq[used]
-    jerk = np.abs(np.diff(ddq, axis=0)).max(axis=0) / traj.period if len(ddq) > 1 else 0.0
-    return JointLimits(
-        lower=np.full(limits.n, -span),
-        upper=np.full(limits.n, span),
-        velocity=room(limits.velocity, np.abs(dq).max(axis=0)),
-        acceleration=room(limits.acceleration, np.abs(ddq).max(axis=0)),
-        jerk=room(limits.jerk, jerk),
-        names=limits.names,
-    )
+    # jerk by differences between successive contact samples, on both samples
+    idx = np.flatnonzero(used)
+    step = np.abs(np.diff(traj.ddq[idx], axis=0)) / traj.period
+    jerk = np.zeros_like(traj.ddq)
+    jerk[idx[1:]] = step
+    jerk[idx[:-1]] = np.maximum(jerk[idx[:-1]], step)
+    window = max(1, int(round(lookahead / traj.period))) + 1
+
+    def room(limit: np.ndarray, usage: np.ndarray) -> np.ndarray:
+        usage = np.where(used[:, None], np.abs(usage), 0.0)
+        ahead = np.pad(usage, ((0, window - 1), (0, 0)))
+        peak = np.lib.stride_tricks.sliding_window_view(ahead, window, axis=0).max(axis=-1)
+        return np.maximum(limit - peak, floor * limit)
+
+    return CorrectionRoom(room(limits.velocity, traj.dq), room(limits.acceleration, traj.ddq),
+                          room(limits.jerk, jerk), float(span), limits.names)  # fmt: skip
+
+
+def correction_limits(
+    limits: JointLimits, traj: Trajectory, floor: float = 0.1, span: float = 0.5
+) -> JointLimits:
+    """Joint limits for the controller's correction that hold over the whole session:
+    the least of :func:`correction_room`."""
+    return correction_room(limits, traj, floor, span).whole()
 
 
 def _sensor_acceleration(
@@ -855,6 +974,8 @@ __all__ = [
     "Command",
     "MassageController",
     "Observation",
+    "CorrectionRoom",
     "correction_limits",
+    "correction_room",
     "stroke_plan",
 ]

@@ -316,6 +316,17 @@ class OnlineFilter:
         self.last_result: ruckig.Result | None = None
         self.last_calculation_time = 0.0
 
+    def set_limits(self, limits: JointLimits) -> None:
+        """Limits for the next steps (same joints). A current state beyond the new limits
+        is brought back within them by Ruckig's braking pre-trajectory."""
+        if not isinstance(limits, JointLimits) or limits.n != self.limits.n:
+            raise InvalidInput("limits", getattr(limits, "n", type(limits).__name__),
+                               f"a JointLimits of {self.limits.n} joints")  # fmt: skip
+        self.limits = limits
+        self._inp.max_velocity = limits.velocity.tolist()
+        self._inp.max_acceleration = limits.acceleration.tolist()
+        self._inp.max_jerk = limits.jerk.tolist()
+
     def reset(self, q, dq=None, ddq=None) -> JointState:
         """Set the current state (velocities and accelerations default to 0) [rad, rad/s,
         rad/s^2]."""
