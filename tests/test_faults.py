@@ -590,7 +590,7 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert judged.first_event is None and judged.completed, judged
     assert judged.peak_true_force < 0.5 * judged.limit, judged
     assert float(np.min(stiff.true_force[stiff.mask("technique")])) > 3.0  # no lift-off
-    # On the patch layer the push's fit reads 1.46x the law on every patient (the
+    # On the patch layer the push's fit reads 1.45-1.5x the law on every patient (the
     # README's "Still open"), so it is checked against the nominal patient's reading:
     # the tangent stiffness of a power law k x^1.5 scaled by 3 is 3^(2/3) = 2.08 times
     ratio = stiff.meta["controller"]["stiffness_ratio"]

@@ -93,15 +93,6 @@ WINDUP = 1e-3
 CATCH_UP = 0.05
 #: How far ahead the correction's room looks at the plan's use of the joints [s]
 LOOKAHEAD = 0.3
-#: Over the contact dwell from :data:`PROBE_SPAN` ``[0]`` to ``[1]`` of it, the force
-#: loop's reference dips by this fraction and returns (a sin^2 bump; the rest of the dwell
-#: lets the force settle before the technique), so that the tissue fit
-#: (:meth:`MassageController._schedule`) spans a known range of forces. Without it the
-#: fit read whatever spread the landing's transient left: none on the shipped press on
-#: x2 once its filter had the room to settle at once, and from run to run 1.5-3.05 on
-#: the suite's push on x3 (the law: 2.08).
-PROBE = 0.3
-PROBE_SPAN = (0.4, 0.85)
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
 #: Planned clearance under which a measured force is taken as contact [m].
@@ -282,8 +273,6 @@ class MassageController:
         # the dwell's tissue fit reads the landing's transient: landed with the full room
         # the shipped press on x2 settled within 0.3 mm, too little spread to fit.
         self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
-        dwell = np.flatnonzero(session.phase == "contact")
-        self._dwell = (int(dwell[0]), int(dwell[-1])) if dwell.size else (0, -1)
         self._room = correction_room(robot.limits, session)
         self.correction_limits = self._room.whole()
         self._room_k = -1
@@ -367,23 +356,8 @@ class MassageController:
             return f_ctrl
         traj = self.session
         ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
-        then = float(traj.f_d[ks]) * self._probe(ks)
+        then = float(traj.f_d[ks])
         return then if then > 0.0 else f_ctrl
-
-    def _probe(self, k: int) -> float:
-        """The factor on the desired force at sample ``k``: the dwell's probe
-        (:data:`PROBE`), 1 elsewhere and for a strike or a vibration (no tissue fit)."""
-        first, last = self._dwell
-        start, end = (first + f * (last - first) for f in PROBE_SPAN)
-        if self.beat is not None or self._vibration or not start <= k <= end:
-            return 1.0
-        return 1.0 - PROBE * math.sin(math.pi * (k - start) / max(end - start, 1.0)) ** 2
-
-    def _probing(self, stamp: float) -> bool:
-        """Whether the sensor sample taken at ``stamp`` [s] is in the dwell's probe: the
-        tissue fit's data (the landing's transient is over by then)."""
-        first, last = self._dwell
-        return stamp / self.period >= first + PROBE_SPAN[0] * (last - first)
 
     # ---------------------------------------------------------------------------- a period
     def step(self, obs: Observation, f_d: float | None = None) -> Command:
@@ -449,8 +423,7 @@ class MassageController:
         # (not vibrate: its hold loop follows the period-averaged force, and the module,
         # not the arm, makes the oscillation)
         if (phase == "contact" and self.beat is None and not self._vibration
-                and obs.wrist_stamp is not None and obs.q is not None and active
-                and self._probing(obs.wrist_stamp)):  # fmt: skip
+                and obs.wrist_stamp is not None and obs.q is not None and active):  # fmt: skip
             # the measured tool depth along the normal (the arm lags its command)
             here = self._on_body.contact(obs.q)
             self._dwell_fit[float(obs.wrist_stamp)] = (-here.height * float(here.normal[2]), f_e)
@@ -458,7 +431,7 @@ class MassageController:
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
         # A stroke's depth is not corrected by the fit: on the suite's patch layer the
-        # push's fit reads 1.46x the law on every patient (the press's: 0.9-1.0x), and
+        # push's fit reads 1.45-1.5x the law on every patient (the press's: 0.9-1.0x), and
         # the correction then made the nominal push worse (8.4 N RMS against 6.9 N) and
         # lifted the palm off on x3 tissue. Its admittance is still scaled.
         x_ff = (self._feed_forward(f_d, planned.region)
