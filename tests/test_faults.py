@@ -37,6 +37,7 @@ PERIOD = 0.008
 # Press: approach ends ~0.77 s, f_d ramps to its 42.6 N peak by ~1.6 s and holds it 3 s.
 PRESS_FAULT_AT = 1.8  # [s] mid-press, at the held peak
 PRESS_RUN = 2.3  # [s] simulated
+PRESS_TECHNIQUE_AT = 4.0  # [s] 1.1 s into the press's technique
 # Push: the fault comes this long into the stroke (after the guarded landing and the contact
 # dwell), and the run lasts this long after it.
 PUSH_INTO_STROKE = 0.5  # [s]
@@ -275,6 +276,9 @@ def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
     # reads 20 N low from the start: the approach's re-tare sees the zero moved, before
     # the palm touches (the onset is the run's start, the periods count from there)
     ("sensor_bias:at=0,offset=0/0/-20", "tare_shift", None, 190.0),
+    # reads 10 N low from mid-technique (the arm would press 10 N harder): the reading
+    # is far under what the dwell's fit of the tissue gives at the measured depth
+    (f"sensor_bias:at={PRESS_TECHNIQUE_AT},offset=0/0/-10", "force_implausible", 10, 190.0),
 ])  # fmt: skip
 def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margin):
     """The sensor faults that corrupt the value, not the stream, each from its
@@ -282,7 +286,7 @@ def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margi
     from massage_opt.sim.faults import parse_fault
 
     fault = parse_fault(spec)
-    log, watchdog = run(setup, "press", [fault], PRESS_RUN)
+    log, watchdog = run(setup, "press", [fault], max(PRESS_RUN, fault.at + 0.5))
     out = outcome(setup, log, fault.at)
     common_checks(log, out, min_margin=min_margin)
     assert out["first_event"] == cause, out

@@ -334,6 +334,41 @@ def _vector_run(watchdog, force_of_t, duration, normal, contact=True):
     return None, []
 
 
+def test_a_reading_far_under_the_fitted_tissue_trips_within_three_sensor_samples(limits, joints):
+    """With the controller's expected force (the fitted tissue at the measured depth), a
+    reading more than the margin (5 N) under it, while still above the contact-lost level,
+    trips ``force_implausible`` after three new samples; within the margin, without an
+    expected force, or under the contact-lost level (the contact check's case) it does
+    not."""
+    normal = np.array([0.0, 0.6, 0.8])
+    onset = 1.0
+
+    def go(offset, expected=True, duration=2.0):
+        watchdog, q = make_watchdog(limits, joints), np.zeros(N)
+        for k in range(int(round(duration / PERIOD))):
+            t = k * PERIOD
+            stamp = math.floor(t / SENSOR_PERIOD + 1e-9) * SENSOR_PERIOD
+            true = clean_press(stamp)
+            force = (true - (offset if stamp >= onset else 0.0)) * normal
+            events = watchdog.check(SafetyInput(
+                t, force, stamp, q, q, True, 30.0, sensor_value=force, normal=normal,
+                expected_force=true if expected else None))  # fmt: skip
+            if events:
+                return t, events
+        return None, []
+
+    t, events = go(10.0)
+    assert events[0].cause == "force_implausible", events
+    assert events[0].values["expected"] - events[0].values["force"] > 5.0
+    assert onset <= t <= onset + 3 * SENSOR_PERIOD + PERIOD
+    assert go(4.0) == (None, [])  # within the margin
+    assert go(10.0, expected=False) == (None, [])  # no fit: nothing to judge by
+    t, events = go(39.0)  # reads next to nothing: lost contact, not a lie
+    assert [e.cause for e in events] == ["contact_lost"], events
+    with pytest.raises(InvalidInput):
+        make_watchdog(limits, joints, plausible_margin=-1.0)
+
+
 def test_a_force_against_the_normal_trips_within_three_sensor_samples(limits, joints):
     """While in contact the body can only push the tool out along the normal (within the
     friction cone): a reading that points into the body (a flipped sign) trips after three

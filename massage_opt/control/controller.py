@@ -319,6 +319,8 @@ class MassageController:
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
         self.fitted_ratio: float | None = None  # what the dwell's fit read
+        # the fit itself: f^(1/n) = slope * depth + intercept (depth [m], f [N])
+        self._law: tuple[float, float, float] | None = None
         self._dwell_force = 0.0
         self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
         self._x_c = 0.0
@@ -475,6 +477,7 @@ class MassageController:
                 sensor_value=obs.wrist_force,
                 normal=normal,
                 tare_shift=tare_shift,
+                expected_force=self._expected_force(obs, phase),
             ), events)  # fmt: skip
             if self.watchdog.tripped:
                 vibration = self.protective_stop() or vibration
@@ -638,6 +641,17 @@ class MassageController:
         loop.state = replace(loop.state, offset=self._x_c, velocity=min(loop.state.velocity, 0.0),
                              saturated=True)  # fmt: skip
 
+    def _expected_force(self, obs: Observation, phase: str) -> float | None:
+        """The force [N] the dwell's fit of the patient gives at the tool's measured depth,
+        for the watchdog's plausibility check: in a press's technique (on its spot, where
+        the fit holds), None elsewhere."""
+        if (self._law is None or phase != "technique" or obs.q is None
+                or not self._on_the_spot or self._vibration):  # fmt: skip
+            return None
+        here = self._on_body.contact(obs.q)
+        slope, intercept, n = self._law
+        return max(slope * (-here.height * float(here.normal[2])) + intercept, 0.0) ** n
+
     def _region_now(self, obs: Observation, planned: ToolContact) -> str | None:
         """The region under the tool now (measured last period), not the plan's."""
         here = planned if obs.q is None else self._on_body.contact(obs.q)
@@ -675,7 +689,9 @@ class MassageController:
         # lower forces, not the tangent at the dwell's: 0.85-0.91 of the law on every
         # patient (the shipped press on x2: 1.35, where the law gives 1.59).
         tissue = self.scene.region(self.region).tissue
-        slope = float(np.polyfit(x[keep], f[keep] ** (1.0 / tissue.exponent), 1)[0])
+        root = f[keep] ** (1.0 / tissue.exponent)
+        slope, intercept = (float(c) for c in np.polyfit(x[keep], root, 1))
+        self._law = (slope, intercept, tissue.exponent) if slope > 0.0 else None
         # The tangent stiffness at the same force is r^(1/n) times the model's.
         ratio = float(np.clip(max(slope, 0.0) / tissue.stiffness ** (1.0 / tissue.exponent),
                               *ESTIMATE_RANGE))  # fmt: skip

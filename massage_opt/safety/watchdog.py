@@ -40,6 +40,11 @@ SENSOR_RANGE = 300.0
 #: Largest shift of the wrist sensor's zero at a re-tare [N]: fifty times the FT 300-S's
 #: 0.1 N noise, a quarter of a light press's force.
 TARE_TOLERANCE = 5.0
+#: How far [N] an in-contact reading may fall under the force the fitted tissue gives at
+#: the measured depth. Over whole runs of the press on patients x0.3 to x3, on both tissue
+#: models, the reading stayed within 2.6 N of it; a wrist that under-reads by 10 N
+#: mid-press falls 9.7 N under it.
+PLAUSIBLE_MARGIN = 5.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,7 @@ CAUSES = (
     "contact_lost",
     "desired_force",
     "force_direction",
+    "force_implausible",
     "force_limit",
     "force_rate",
     "sensor_frozen",
@@ -106,6 +112,9 @@ class SafetyInput:
             check).
         tare_shift: How far [N] the sensor's zero moved since the last tare, on the period
             the controller re-tares it at the standoff (None: no tare this period).
+        expected_force: The compressive force [N] the patient's tissue gives at the tool's
+            measured depth, from the controller's fit of it (None: no fit): a reading far
+            under it is not believed (an under-reading sensor makes the arm press harder).
     """
 
     t: float
@@ -119,6 +128,7 @@ class SafetyInput:
     sensor_value: Any = None
     normal: Any = None
     tare_shift: float | None = None
+    expected_force: float | None = None
 
 
 class Watchdog:
@@ -151,7 +161,10 @@ class Watchdog:
             payload's inertia and friction dominate).
         direction_cosine: Smallest cosine between the force and the outward normal while
             in contact (0.5: 60 degrees, twice the friction angle of skin, mu about 0.5).
-        direction_samples: Consecutive new sensor samples in a wrong direction that trip.
+        direction_samples: Consecutive new sensor samples in a wrong direction that trip
+            (and under the expected force, for the plausibility check).
+        plausible_margin: How far [N] the compressive reading may fall under the
+            ``expected_force`` while it is above the contact-lost level.
     """
 
     def __init__(
@@ -176,6 +189,7 @@ class Watchdog:
         direction_force: float = 10.0,
         direction_cosine: float = 0.5,
         direction_samples: int = 3,
+        plausible_margin: float = PLAUSIBLE_MARGIN,
     ) -> None:
         if not isinstance(limits, SafetyLimits):
             raise InvalidInput("limits", type(limits).__name__, "a SafetyLimits")
@@ -209,6 +223,7 @@ class Watchdog:
         if int(direction_samples) != direction_samples or direction_samples < 1:
             raise InvalidInput("direction_samples", direction_samples, "an integer >= 1")
         self.direction_samples = int(direction_samples)
+        self.plausible_margin = positive("plausible_margin", plausible_margin)
         self.events: list[SafetyEvent] = []
         self.reset()
 
@@ -234,6 +249,7 @@ class Watchdog:
         self._no_contact_since: float | None = None
         self._t0: float | None = None
         self._wrong_direction = 0
+        self._implausible = 0
 
     @property
     def first_trip(self) -> SafetyEvent | None:
@@ -401,7 +417,8 @@ class Watchdog:
     def _check_trust(
         self, t: float, inp: SafetyInput, raw: np.ndarray, fresh: bool
     ) -> list[tuple[str, dict[str, Any]]]:
-        """Whether the reading can be believed: the re-tare and the force's direction."""
+        """Whether the reading can be believed: the re-tare, the force's direction, and its
+        size against what the fitted tissue gives at the measured depth."""
         out: list[tuple[str, dict[str, Any]]] = []
         if inp.tare_shift is not None and not float(inp.tare_shift) <= self.tare_tolerance:
             out.append(("tare_shift", {"shift": float(inp.tare_shift),
@@ -417,6 +434,21 @@ class Watchdog:
                 cosine = float(raw[:3] @ n) / size if size > 0 else 0.0
                 out.append(("force_direction", {"force": size, "cosine": cosine,
                                                 "min_cosine": self.direction_cosine}))  # fmt: skip
+        expected = inp.expected_force
+        if expected is not None and fresh:
+            # along the normal for a vector (its compressive part), else the scalar
+            normal = None if inp.normal is None else np.asarray(inp.normal, dtype=float)
+            pressing = (float(raw[:3] @ normal.reshape(-1)[:3])
+                        if normal is not None and raw.size >= 3 else float(raw[0]))  # fmt: skip
+            # under the contact-lost level the contact check judges it (a body that drops
+            # away reads the same as a sensor that lies)
+            lost_below = max(self.contact_threshold, self.contact_fraction * inp.desired_force)
+            under = (inp.contact_expected and pressing >= lost_below
+                     and pressing < float(expected) - self.plausible_margin)  # fmt: skip
+            self._implausible = self._implausible + 1 if under else 0
+            if self._implausible >= self.direction_samples:
+                out.append(("force_implausible", {"force": pressing, "expected": float(expected),
+                                                  "margin": self.plausible_margin}))  # fmt: skip
         return out
 
 
