@@ -509,12 +509,18 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
 
 
 @pytest.fixture(scope="module")
-def shipped_press(robot, scene):
-    """The shipped press problem (200 knots), one cycle."""
-    return prepare("press", robot, scene, cycles=1).session
+def shipped_prepared(robot, scene):
+    """The shipped press problem (200 knots), prepared with one cycle."""
+    return prepare("press", robot, scene, cycles=1)
 
 
-@pytest.mark.parametrize(("factor", "max_rms"), [(0.5, 4.0), (2.0, 6.0)])
+@pytest.fixture(scope="module")
+def shipped_press(shipped_prepared):
+    """The shipped press's session, one cycle."""
+    return shipped_prepared.session
+
+
+@pytest.mark.parametrize(("factor", "max_rms"), [(0.5, 4.0), (2.0, 1.5)])
 def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, shipped_press,
                                                                  factor, max_rms):
     """The shipped 200-knot press rises to its peak at 213 N/s and leaves its correction
@@ -530,8 +536,8 @@ def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, s
       unscaled plan's rise and fall then lifted the palm off (``contact_lost`` 0.6 s into
       the technique). The fit in the body model's law reads within 10 %.
 
-    Measured over the rise and 2 s of the peak: x0.5 3.2 N RMS, x2 5.3 N:
-    the x2 patient is held, not yet tracked."""
+    Measured over the rise and 2 s of the peak: x0.5 3.0 N RMS, x2 0.58 N (5.3 N before
+    the feed-forward went into the reference on a stiffer patient)."""
     session = shipped_press
     start = float(session.t[np.flatnonzero(session.phase == "technique")[0]])
     log = simulate_mod.simulate(session, robot, scene, watchdog=True, tissue="surface",
@@ -548,6 +554,25 @@ def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, s
     law = factor ** (1 / 1.5)  # the tangent stiffness at the same force of s k x^1.5
     assert 0.85 * law < log.meta["controller"]["fitted_ratio"] < 1.15 * law
     assert log.meta["controller"]["stiffness_ratio"] != 1.0  # acted on
+
+
+def test_the_shipped_press_stays_on_a_soft_patient_for_three_cycles(robot, scene,
+                                                                    shipped_prepared):
+    """On x0.3 tissue (unknown to the controller) the shipped press's release after each
+    peak asks the correction for more than a tenth of joint 2's jerk, the least room the
+    plan leaves over its cycle; given only that, the palm lifted off in the third cycle
+    (``contact_lost`` at 11.03 s). The correction now gets the room the plan leaves at each
+    sample (``correction_room``)."""
+    session = session_of(shipped_prepared.cycle, robot, scene, cycles=3)
+    log = simulate_mod.simulate(session, robot, scene, watchdog=True, tissue="surface",
+                                faults=[StiffnessStep(0.0, factor=0.3)])  # fmt: skip
+    judged = safety_margin(log, scene)
+    assert judged.first_event is None and judged.completed, judged
+    technique = log.mask("technique")
+    assert float(np.min(log.true_force[technique])) > 3.0  # no lift-off
+    rms = float(np.sqrt(np.mean((log.true_force - log.f_d)[technique] ** 2)))
+    print(f"\nshipped press x0.3, three cycles: {rms:.2f} N RMS")
+    assert rms < 3.0, rms
 
 
 def test_a_slow_body_rise_under_the_shipped_press_is_given_way_to(robot, scene, shipped_press):

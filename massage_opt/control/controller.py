@@ -718,8 +718,8 @@ class MassageController:
         """The plan indents for the body model's tissue; on tissue ``r`` times as stiff
         (tangent, at the same force) a power law needs ``1/r`` of the depth: the offset
         [m] that corrects the plan's indentation at ``f_d`` [N] in the ``region`` under
-        the tool (a stroke crosses into the hip's softer law) relative to the dwell's
-        (where the admittance's offset already holds the patient's)."""
+        the tool relative to the dwell's (where the admittance's offset already holds the
+        patient's). A stroke's depth is not corrected (see :meth:`step`)."""
         r = self.stiffness_ratio
         if r is None or r == 1.0 or f_d <= 0.0:
             return 0.0
