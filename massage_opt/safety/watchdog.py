@@ -435,7 +435,9 @@ class Watchdog:
                 out.append(("force_direction", {"force": size, "cosine": cosine,
                                                 "min_cosine": self.direction_cosine}))  # fmt: skip
         expected = inp.expected_force
-        if expected is not None and fresh:
+        if expected is None:
+            self._implausible = 0  # no fit to judge by: no run of samples under it
+        elif fresh:
             # along the normal for a vector (its compressive part), else the scalar
             normal = None if inp.normal is None else np.asarray(inp.normal, dtype=float)
             pressing = (float(raw[:3] @ normal.reshape(-1)[:3])
