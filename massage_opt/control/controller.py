@@ -422,13 +422,15 @@ class MassageController:
             self._x_c *= math.exp(-period / RELEASE_TIME)
             ctrl.reset(offset=self._x_c)
             phi = 0.0
-        # (not vibrate: its hold loop follows the period-averaged force, and the module,
-        # not the arm, makes the oscillation)
-        if (phase == "contact" and self.beat is None and not self._vibration
-                and obs.wrist_stamp is not None and obs.q is not None and active):  # fmt: skip
-            # the measured tool depth along the normal (the arm lags its command)
-            here = self._on_body.contact(obs.q)
-            self._dwell_fit[float(obs.wrist_stamp)] = (-here.height * float(here.normal[2]), f_e)
+        # The dwell's fit (not vibrate: its hold loop follows the period-averaged force, and
+        # the module, not the arm, makes the oscillation) and the watchdog read the tool
+        # where the arm measured it last period (it lags its command), computed once.
+        fitting = (phase == "contact" and self.beat is None and not self._vibration
+                   and obs.wrist_stamp is not None and active)  # fmt: skip
+        measured = (self._on_body.contact(obs.q) if obs.q is not None
+                    and (fitting or self.watchdog is not None) else None)  # fmt: skip
+        if fitting and measured is not None:
+            self._dwell_fit[float(obs.wrist_stamp)] = (_depth(measured), f_e)
             self._dwell_force = f_d
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
@@ -450,7 +452,7 @@ class MassageController:
         # 4 mm: 77 N for 39 N on x3 tissue, and the palm lifted off after it. Not for a
         # stroke: its feed-forward steps where the region's law changes and at its
         # profile's lift-off dips, and unfiltered those steps tripped the force rate.
-        base = x_ff if self._on_the_spot and (self.stiffness_ratio or 1.0) > 1.0 else 0.0
+        base = x_ff if (self.stiffness_ratio or 1.0) > 1.0 else 0.0
         q_send, dq_send, ddq_send = self._joint_command(
             k, q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle, base
         )
@@ -460,7 +462,7 @@ class MassageController:
         if tare_shift is not None and self.watchdog is None and tare_shift > TARE_TOLERANCE:
             log.warning("re-tare at t = %.3f s moved the sensor's zero by %.1f N", t, tare_shift)
         if self.watchdog is not None and self.stop is None:
-            region = self._region_now(obs, planned)
+            region = (planned if measured is None else measured).region or self.region
             vector = self.contact_vector(obs.wrist_force, obs.wrist_stamp)
             self._screen(SafetyInput(
                 t=t,
@@ -477,7 +479,7 @@ class MassageController:
                 sensor_value=obs.wrist_force,
                 normal=normal,
                 tare_shift=tare_shift,
-                expected_force=self._expected_force(obs, phase),
+                expected_force=self._expected_force(measured, phase),
             ), events)  # fmt: skip
             if self.watchdog.tripped:
                 vibration = self.protective_stop() or vibration
@@ -641,21 +643,14 @@ class MassageController:
         loop.state = replace(loop.state, offset=self._x_c, velocity=min(loop.state.velocity, 0.0),
                              saturated=True)  # fmt: skip
 
-    def _expected_force(self, obs: Observation, phase: str) -> float | None:
-        """The force [N] the dwell's fit of the patient gives at the tool's measured depth,
-        for the watchdog's plausibility check: in a press's technique (on its spot, where
-        the fit holds), None elsewhere."""
-        if (self._law is None or phase != "technique" or obs.q is None
-                or not self._on_the_spot or self._vibration):  # fmt: skip
+    def _expected_force(self, measured: ToolContact | None, phase: str) -> float | None:
+        """The force [N] the dwell's fit of the patient gives at the ``measured`` tool's
+        depth, for the watchdog's plausibility check: in a press's technique (on its spot,
+        where the fit holds; vibrate has no fit), None elsewhere."""
+        if self._law is None or phase != "technique" or measured is None or not self._on_the_spot:
             return None
-        here = self._on_body.contact(obs.q)
         slope, intercept, n = self._law
-        return max(slope * (-here.height * float(here.normal[2])) + intercept, 0.0) ** n
-
-    def _region_now(self, obs: Observation, planned: ToolContact) -> str | None:
-        """The region under the tool now (measured last period), not the plan's."""
-        here = planned if obs.q is None else self._on_body.contact(obs.q)
-        return here.region if here.region is not None else self.region
+        return max(slope * _depth(measured) + intercept, 0.0) ** n
 
     def _hand_over(self, k: int) -> None:
         """The approach froze at its touch; from sample ``k`` the plan is the reference
@@ -767,6 +762,11 @@ class MassageController:
         return out
 
 
+def _depth(contact: ToolContact) -> float:
+    """The tool's depth [m] below the skin along the normal (negative above it)."""
+    return -contact.height * float(contact.normal[2])
+
+
 def _tare_end(session: Trajectory, on_body: ToolOnBody, first_contact: int) -> int:
     """The approach sample at which the planned tool comes within :data:`NEAR_SKIN` of
     the skin before the first contact (the session's length if it never does)."""
@@ -801,16 +801,17 @@ class CorrectionRoom:
 
     def at(self, k: int) -> JointLimits:
         """The correction's limits at sample ``k``."""
-        n = self.velocity.shape[1]
-        return JointLimits(np.full(n, -self.span), np.full(n, self.span), self.velocity[k],
-                           self.acceleration[k], self.jerk[k], self.names)  # fmt: skip
+        return self._limits(self.velocity[k], self.acceleration[k], self.jerk[k])
 
     def whole(self) -> JointLimits:
         """The least room over the session: limits that hold at every sample."""
-        n = self.velocity.shape[1]
-        return JointLimits(np.full(n, -self.span), np.full(n, self.span),
-                           self.velocity.min(axis=0), self.acceleration.min(axis=0),
-                           self.jerk.min(axis=0), self.names)  # fmt: skip
+        return self._limits(self.velocity.min(axis=0), self.acceleration.min(axis=0),
+                            self.jerk.min(axis=0))  # fmt: skip
+
+    def _limits(self, velocity: np.ndarray, acceleration: np.ndarray,
+                jerk: np.ndarray) -> JointLimits:  # fmt: skip
+        span = np.full(len(velocity), self.span)
+        return JointLimits(-span, span, velocity, acceleration, jerk, self.names)
 
 
 def correction_room(

@@ -423,8 +423,9 @@ class Watchdog:
         if inp.tare_shift is not None and not float(inp.tare_shift) <= self.tare_tolerance:
             out.append(("tare_shift", {"shift": float(inp.tare_shift),
                                        "max": self.tare_tolerance}))  # fmt: skip
-        if inp.normal is not None and raw.size >= 3:
-            n = np.asarray(inp.normal, dtype=float).reshape(-1)[:3]
+        n = (None if inp.normal is None or raw.size < 3
+             else np.asarray(inp.normal, dtype=float).reshape(-1)[:3])
+        if n is not None:
             size = float(np.linalg.norm(raw[:3]))
             if fresh:  # judged once per sensor sample (the sensor is slower than the loop)
                 wrong = (inp.contact_expected and size > self.direction_force
@@ -439,9 +440,7 @@ class Watchdog:
             self._implausible = 0  # no fit to judge by: no run of samples under it
         elif fresh:
             # along the normal for a vector (its compressive part), else the scalar
-            normal = None if inp.normal is None else np.asarray(inp.normal, dtype=float)
-            pressing = (float(raw[:3] @ normal.reshape(-1)[:3])
-                        if normal is not None and raw.size >= 3 else float(raw[0]))  # fmt: skip
+            pressing = float(raw[:3] @ n) if n is not None else float(raw[0])
             # under the contact-lost level the contact check judges it (a body that drops
             # away reads the same as a sensor that lies)
             lost_below = max(self.contact_threshold, self.contact_fraction * inp.desired_force)
