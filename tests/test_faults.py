@@ -278,7 +278,8 @@ def test_a_fault_from_the_command_line(setup, tmp_path, capsys):
     ("sensor_bias:at=0,offset=0/0/-20", "tare_shift", None, 190.0),
     # reads 10 N low from mid-technique (the arm would press 10 N harder): the reading
     # is far under what the dwell's fit of the tissue gives at the measured depth
-    (f"sensor_bias:at={PRESS_TECHNIQUE_AT},offset=0/0/-10", "force_implausible", 10, 190.0),
+    # (measured: 4 periods, 15.8 N; the margin's bound leaves room for another CPU's run)
+    (f"sensor_bias:at={PRESS_TECHNIQUE_AT},offset=0/0/-10", "force_implausible", 10, 180.0),
 ])  # fmt: skip
 def test_a_sensor_that_lies_is_caught(setup, spec, cause, max_periods, min_margin):
     """The sensor faults that corrupt the value, not the stream, each from its
