@@ -9,6 +9,8 @@ import numpy as np
 from massage_opt._validate import finite_array
 from massage_opt.errors import InvalidInput
 
+_ARRAYS = ("lower", "upper", "velocity", "acceleration", "jerk")
+
 
 @dataclass(frozen=True)
 class JointLimits:
@@ -32,16 +34,23 @@ class JointLimits:
 
     def __post_init__(self) -> None:
         n = len(np.atleast_1d(self.lower))
-        for name in ("lower", "upper", "velocity", "acceleration", "jerk"):
-            raw = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,))
-            arr = finite_array(name, raw, (n,)).copy()
-            arr.flags.writeable = False
-            object.__setattr__(self, name, arr)
-        for name in ("velocity", "acceleration", "jerk"):
-            arr = getattr(self, name)
-            if np.any(arr <= 0):
-                raise InvalidInput(name, arr.tolist(), "positive limits (they are magnitudes)")
-        if np.any(self.lower >= self.upper):
+        # one stacked check (a controller builds its correction's limits every period);
+        # a scalar for every joint, or a bad field, goes field by field
+        try:
+            rows = np.array([getattr(self, name) for name in _ARRAYS], dtype=float)
+        except (TypeError, ValueError):
+            rows = None
+        if rows is None or rows.shape != (len(_ARRAYS), n) or not np.isfinite(rows).all():
+            rows = np.array([finite_array(name, np.broadcast_to(
+                np.asarray(getattr(self, name), dtype=float), (n,)), (n,)) for name in _ARRAYS])
+        rows.flags.writeable = False
+        for name, row in zip(_ARRAYS, rows, strict=True):
+            object.__setattr__(self, name, row)
+        if (rows[2:] <= 0).any():
+            name = _ARRAYS[2 + int(np.flatnonzero((rows[2:] <= 0).any(axis=1))[0])]
+            raise InvalidInput(name, getattr(self, name).tolist(),
+                               "positive limits (they are magnitudes)")  # fmt: skip
+        if (rows[0] >= rows[1]).any():
             raise InvalidInput("lower", self.lower.tolist(), "lower < upper for every joint")
         names = tuple(self.names) or tuple(f"joint_{i + 1}" for i in range(n))
         if len(names) != n:

@@ -119,13 +119,16 @@ def cover_distances(covers: tuple[SphereCover, SphereCover],
 
 def _near_pairs(covers: tuple[SphereCover, SphereCover], paths: tuple[np.ndarray, np.ndarray],
                 near: float) -> np.ndarray:  # fmt: skip
+    """Per knot of the starting paths, which sphere pairs come within ``near`` [m] there or
+    at a neighbouring knot (K, A, B) (the solution's knot k stays near the start's)."""
     a, b = covers
     ra, rb = a.radii, b.radii
-    close = np.zeros((len(ra), len(rb)), dtype=bool)
+    close = []
     for qa, qb in zip(*paths, strict=True):
         d = np.linalg.norm(a.centers(qa)[:, None, :] - b.centers(qb)[None, :, :], axis=2)
-        close |= d - ra[:, None] - rb[None, :] < near
-    return np.argwhere(close)
+        close.append(d - ra[:, None] - rb[None, :] < near)
+    close = np.array(close)
+    return close | np.roll(close, 1, axis=0) | np.roll(close, -1, axis=0)
 
 
 def build_pair_ocp(
@@ -171,21 +174,23 @@ def build_pair_ocp(
     )
     covers = pair_covers(arms)
     paths = tuple(_resample(s.q, N + 1) for s in starts)
-    pairs = _near_pairs(covers, paths, near)  # type: ignore[arg-type]
+    close = _near_pairs(covers, paths, near)[:N]  # type: ignore[arg-type]  # X[N] is X[0]
+    pairs = np.argwhere(close.any(axis=0))
     for key in ("h", "amplitude"):  # a feasibility OCP: one period / stroke for both
         if key in ocps[0].free:
             opti.subject_to(ocps[0].free[key] == ocps[1].free[key])
-    if len(pairs):
-        fa, fb = (c.casadi_centers() for c in covers)
-        ra, rb = covers[0].radii[pairs[:, 0]], covers[1].radii[pairs[:, 1]]
-        bound = ca.DM((ra + rb + min_distance + KNOT_MARGIN) ** 2)
-        for k in range(N):
-            na, nb = ocps[0].n, ocps[1].n
-            ca_ = fa(ocps[0].X[k][:na])[:, pairs[:, 0].tolist()]
-            cb_ = fb(ocps[1].X[k][:nb])[:, pairs[:, 1].tolist()]
-            gap = ca_ - cb_
-            # squared distances: smooth where the distance itself is not (at 0)
-            opti.subject_to(ca.sum1(gap * gap).T >= bound)
+    fa, fb = (c.casadi_centers() for c in covers)
+    ra, rb = covers[0].radii, covers[1].radii
+    for k in range(N):
+        at = np.argwhere(close[k])
+        if not len(at):
+            continue
+        ia, ib = at[:, 0], at[:, 1]
+        gap = (fa(ocps[0].X[k][: ocps[0].n])[:, ia.tolist()]
+               - fb(ocps[1].X[k][: ocps[1].n])[:, ib.tolist()])  # fmt: skip
+        # squared distances: smooth where the distance itself is not (at 0)
+        opti.subject_to(ca.sum1(gap * gap).T >= ca.DM((ra[ia] + rb[ib] + min_distance
+                                                       + KNOT_MARGIN) ** 2))  # fmt: skip
     opti.minimize(ocps[0].cost_expr + ocps[1].cost_expr)
     configure_solver(ocps[0], "ipopt")
     ocps[1].solver = ocps[1]._solver_set = "ipopt"

@@ -7,6 +7,7 @@ read as infeasibility."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 import time
@@ -30,6 +31,12 @@ START_YAWS = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 #: initial stroke of the maximum-stroke OCP's, in requested strokes [-].
 PERIOD_START = 2.0
 STROKE_START = 0.5
+
+#: Iteration limit of a feasibility start [-] (or the problem's, if lower): the converged
+#: starts of the beat's minimum-period OCP take 24-199 iterations; a start still going at
+#: twice that is in a basin that does not converge (it ran the problem's 1000 iterations
+#: to Maximum_Iterations_Exceeded: 23 s of the 36 s search).
+START_MAX_ITER = 400
 
 #: Relative margin [-] by which the nearest feasible motion stays inside the feasibility
 #: boundary (the boundary itself is met only to the solver's tolerance).
@@ -129,8 +136,8 @@ def find_achievable(
     amplitude at the requested period, each the optimum of one OCP: the technique's
     periodic OCP with the template held hard and the period (resp. the stroke) a decision
     variable (:func:`massage_opt.ocp.build_ocp` objectives ``"min_period"`` and
-    ``"max_amplitude"``), solved with IPOPT cold from each of :data:`START_YAWS`, the best
-    feasible solution kept.
+    ``"max_amplitude"``), solved with IPOPT cold from each of :data:`START_YAWS` (each within
+    :data:`START_MAX_ITER` iterations), the best feasible solution kept.
 
     Args:
         problem, robot, scene, profile: As for :func:`plan`.
@@ -153,6 +160,9 @@ def find_achievable(
             is never reported as infeasibility).
     """
     t0 = time.perf_counter()
+    limit = min(problem.solver.max_iter, START_MAX_ITER)
+    problem = dataclasses.replace(problem, solver=dataclasses.replace(problem.solver,
+                                                                      max_iter=limit))
     kw: dict[str, Any] = {"knots": knots, "solver": "ipopt", "period": period,
                           "tool_speed": tool_speed, "near_distance": near_distance,
                           "amplitude": amplitude}  # fmt: skip
@@ -191,4 +201,5 @@ def find_achievable(
 
 
 
-__all__ = ["NEAREST_MARGIN", "START_YAWS", "Achievable", "find_achievable", "search_progress"]
+__all__ = ["NEAREST_MARGIN", "START_MAX_ITER", "START_YAWS", "Achievable", "find_achievable",
+           "search_progress"]  # fmt: skip

@@ -282,9 +282,12 @@ class SkinSurface(TissueModel):
         self._by_body = {h.body: i for i, h in enumerate(self.hands)}
         # each hand's links read once a step, and each group's row among them
         self._links = []
+        self._probes = []  # per hand, every part's probes in one array: (points, radii, part)
         for h in self.hands:
             unique = sorted(set(h.links))
             self._links.append((unique, np.array([unique.index(k) for k in h.links])))
+            part = np.concatenate([np.full(len(r), g) for g, r in enumerate(h.radii)])
+            self._probes.append((np.concatenate(h.points), np.concatenate(h.radii), part))
         self._contact: list[_Contact | None] = [None] * a
         self._wait = [0] * a  # physics steps a hand clear of the skin is not looked at
         self._count = 0
@@ -335,9 +338,11 @@ class SkinSurface(TissueModel):
             # clear of the skin: no part can reach it for this many steps at the fastest
             self._wait[i] = int((float(lowest.min()) - 0.002) / (_FASTEST * self.dt))
             return None
-        local = np.concatenate([hand.points[g] for g in near])
-        radii = np.concatenate([hand.radii[g] for g in near])
-        owner = np.concatenate([np.full(len(hand.radii[g]), row[g]) for g in near])
+        points, radii, part = self._probes[i]
+        chosen = np.zeros(len(row), dtype=bool)
+        chosen[near] = True
+        chosen = chosen[part]
+        local, radii, owner = points[chosen], radii[chosen], row[part[chosen]]
         pts = np.einsum("pij,pj->pi", rot[owner], local) + pos[owner]
         z, gx, gy = scene.surface_height_gradient(pts[:, 0], pts[:, 1])
         depths = radii - (pts[:, 2] - z) / np.sqrt(1.0 + gx * gx + gy * gy)

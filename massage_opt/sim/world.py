@@ -245,6 +245,7 @@ class ArmHandle:
         self._vib_joint = self.hand_joints.get("vibration_joint")
         self.wrist = WristSensor(seed=seed)
         self._vib_on = False
+        self._vib_sent: tuple[float, float] | None = None  # the joint's last target, rate
         self._vib_frequency = VIBRATION_FREQUENCY
         self._vib_amplitude = VIBRATION_AMPLITUDE
         self._vib_amp_from, self._vib_amp_t0 = VIBRATION_AMPLITUDE, -math.inf
@@ -468,6 +469,9 @@ class ArmHandle:
         )
         if self._vib_joint is not None:
             target, rate = self._vibration_target(t_next)
+            if (target, rate) == self._vib_sent:  # PyBullet keeps the motor's last target
+                return
+            self._vib_sent = (target, rate)
             p.setJointMotorControl2(
                 self.body,
                 self._vib_joint,

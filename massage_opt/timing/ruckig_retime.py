@@ -77,12 +77,13 @@ def _clip_target(state: JointState, limits: JointLimits) -> JointState:
     # Ruckig rejects targets outside its limits; tiny solver overshoots are clipped instead.
     v = limits.velocity * _TARGET_MARGIN
     a = limits.acceleration * _TARGET_MARGIN
-    dq = np.clip(state.dq, -v, v)
-    ddq = np.clip(state.ddq, -a, a)
+    # minimum(maximum()) is np.clip without its wrapper's cost (this runs every period)
+    dq = np.minimum(np.maximum(state.dq, -v), v)
+    ddq = np.minimum(np.maximum(state.ddq, -a), a)
     # a target whose acceleration would carry the velocity past the limit cannot be held
     coast = dq + ddq * np.abs(ddq) / (2 * limits.jerk)
     ddq = np.where(np.abs(coast) > v, 0.0, ddq)
-    return JointState(np.clip(state.q, limits.lower, limits.upper), dq, ddq)
+    return JointState(np.minimum(np.maximum(state.q, limits.lower), limits.upper), dq, ddq)
 
 
 def _check_state_within(state: JointState, limits: JointLimits, name: str) -> None:
