@@ -17,8 +17,10 @@ from massage_opt.errors import CollisionError, InvalidInput, UnknownName
 from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
+from massage_opt.ocp.pair import KNOT_MARGIN, couple, cover_distances, pair_covers
 from massage_opt.pipeline import prepare_station, run_station
 from massage_opt.planner import feasibility
+from massage_opt.planner.plan import plan
 from massage_opt.planner.station import arm_problems, plan_station, station_feasibility
 from massage_opt.problem import load_problem
 from massage_opt.safety import SafetyLimits
@@ -247,6 +249,28 @@ def test_bilateral_press_moves_both_palms_in_step(station):
     else:
         assert prepared.distances.ok and prepared.distances.minimum == 0.015
         assert float(np.min(prepared.distances.arm_arm)) >= 0.015
+
+
+def test_a_sphere_pair_left_out_that_comes_too_close_gets_its_constraint(station):
+    """The pair OCP constrains a sphere pair only at the knots where the starting paths
+    bring it near; a pair left out that the solution brings closer than the least distance
+    gets its constraint and the pair is solved again. Here none is near at first (near =
+    0): the bilateral press's palms, each arm planned alone, are 2.5 cm apart, and the
+    pair must keep 2.1 cm plus the knot margin."""
+    problem = dataclasses.replace(load_problem("press").with_solver(knots=KNOTS),
+                                  hands="together", bilateral="jianjing", region="")  # fmt: skip
+    problems = arm_problems(problem, station)
+    a, b = tuple(problems)
+    arms = tuple((station.arm(n).robot, station.arm(n).scene, n) for n in (a, b))
+    starts = tuple(plan(problems[n], r, sc).solution for r, sc, n in arms)
+    least = 0.021
+    alone = cover_distances(pair_covers(arms), (starts[0].q, starts[1].q)).min()
+    assert alone < least + KNOT_MARGIN  # apart, the arms break the constraint
+    pair, solved = couple((problems[a], problems[b]), arms, starts, hold=True, knots=KNOTS,
+                          min_distance=least, near=0.0)  # fmt: skip
+    assert solved.success and len(pair.pairs) > 0  # solved again, with the pairs that came near
+    assert solved.knot_distance >= least + KNOT_MARGIN - 1e-4
+    assert float(pair.knot_distances(solved.solutions).min()) == solved.knot_distance
 
 
 def test_the_pairs_feasibility_is_the_combined_rate(station, monkeypatch):

@@ -5,8 +5,11 @@ Each arm keeps the whole of its own OCP (:func:`~massage_opt.ocp.build.build_ocp
 template, skin and the links' clearances); the pair adds, at every knot, that the spheres
 covering one arm (:class:`~massage_opt.model.spheres.SphereCover`, conservative: their
 distance never exceeds the geometries') stay ``min_distance`` [m] from the other's. Only
-the sphere pairs that come within :data:`NEAR` of each other on the starting paths are
-constrained (a link near the base never meets the other arm); the final trajectory is
+the sphere pairs that come near each other at a knot on the starting paths are constrained
+there (:data:`NEAR_MARGIN`; a link near the base never meets the other arm): the beat's
+pair had 10365 distance constraints over its 60 knots with every pair near at any knot
+constrained at all of them, and 1328 this way, and its build and solve went from 15.8 s
+to 9.2 s (solver creation, CasADi's expansion and derivatives, was half). The final trajectory is
 checked independently, on every 8 ms sample, with the exact geometry
 (:class:`~massage_opt.model.collision.StationGeometry`). The objective is the sum of the
 arms'; both arms share the period (the knot interval is one parameter per arm, set alike).
@@ -37,8 +40,11 @@ from massage_opt.ocp.solvers import configure_solver
 
 logger = logging.getLogger(__name__)
 
-#: Sphere pairs closer than this on the starting paths [m] get a distance constraint.
-NEAR = 0.15
+#: A sphere pair gets a distance constraint at a knot where, on the starting paths, it
+#: comes within the least distance + KNOT_MARGIN + this [m] (there or at a neighbouring
+#: knot): how far the arms may move from their starts towards each other. A pair left out
+#: that still came closer gets its constraint and the pair is solved again (:func:`couple`).
+NEAR_MARGIN = 0.05
 #: The knots keep this much more than the least distance [m]: the constraint holds at the
 #: knots, and between them the arms' samples came 0.3 mm closer on a bilateral press.
 KNOT_MARGIN = 0.005
@@ -138,7 +144,8 @@ def build_pair_ocp(
     *,
     knots: int | None = None,
     min_distance: float = MIN_DISTANCE,
-    near: float = NEAR,
+    near: float | None = None,
+    also: tuple[np.ndarray, np.ndarray] | None = None,
     **options: Any,
 ) -> PairOCP:
     """Build the two arms' OCPs in one Opti with the distance between them.
@@ -148,10 +155,14 @@ def build_pair_ocp(
             half a cycle behind: ``timing.phase = 0.5``).
         arms: ``(robot, scene, name)`` per arm, each scene with its arm's base.
         starts: A solution per arm to start from (e.g. each arm planned alone); their
-            paths choose the sphere pairs that get a constraint (closer than ``near``).
+            paths choose the sphere pairs that get a constraint at each knot (closer than
+            ``near`` there).
         knots: N (default: the first problem's).
         min_distance: Least distance between the arms [m].
-        near: See ``starts`` [m].
+        near: See ``starts`` [m] (default ``min_distance`` + :data:`KNOT_MARGIN` +
+            :data:`NEAR_MARGIN`).
+        also: Joint paths (N+1, n) per arm whose pairs within the default ``near`` are
+            constrained too (a solution in which a pair left out came too close).
         options: For :func:`~massage_opt.ocp.build.build_ocp` (``tool_speed``,
             ``near_distance``, ``objective``: a feasibility OCP shares its period or stroke
             between the arms; ``solver`` is always IPOPT: fatrop's stage structure does not
@@ -173,8 +184,12 @@ def build_pair_ocp(
         for problem, (robot, scene, _) in zip(problems, arms, strict=True)
     )
     covers = pair_covers(arms)
+    wide = min_distance + KNOT_MARGIN + NEAR_MARGIN
     paths = tuple(_resample(s.q, N + 1) for s in starts)
-    close = _near_pairs(covers, paths, near)[:N]  # type: ignore[arg-type]  # X[N] is X[0]
+    close = _near_pairs(covers, paths, wide if near is None else float(near))  # type: ignore[arg-type]
+    if also is not None:
+        close |= _near_pairs(covers, tuple(_resample(q, N + 1) for q in also), wide)
+    close = close[:N]  # X[N] is X[0]
     pairs = np.argwhere(close.any(axis=0))
     for key in ("h", "amplitude"):  # a feasibility OCP: one period / stroke for both
         if key in ocps[0].free:
@@ -208,6 +223,38 @@ def _resample(q: np.ndarray, count: int) -> np.ndarray:
     return np.stack([np.interp(s_new, s_old, q[:, j]) for j in range(q.shape[1])], axis=1)
 
 
+def couple(
+    problems: tuple[Any, Any],
+    arms: tuple[tuple[Any, Any, str], tuple[Any, Any, str]],
+    starts: tuple[OCPSolution, OCPSolution],
+    *,
+    hold: bool = False,
+    attempts: int = 3,
+    **options: Any,
+) -> tuple[PairOCP, PairSolution]:
+    """Build the pair (:func:`build_pair_ocp`, ``options``) and solve it from ``starts``.
+    A sphere pair without a constraint at a knot that came closer than the constrained
+    distance there gets one, and the pair is solved again from that solution (at most
+    ``attempts`` solves in all). ``hold``: each arm's template is its start's period and
+    stroke, held as its start met it (a plan, not a feasibility OCP)."""
+    also, init = None, starts
+    for attempt in range(1, attempts + 1):
+        pair = build_pair_ocp(problems, arms, starts, also=also, **options)
+        if hold:
+            for ocp, start in zip(pair.ocps, starts, strict=True):
+                ocp.set_template(start.period, start.amplitude)
+                ocp.hold_template(start.template_met)
+        solved = solve_pair_ocp(pair, init)
+        apart = solved.knot_distance >= pair.min_distance + KNOT_MARGIN - 1e-4
+        if apart or not solved.success or attempt == attempts:
+            break
+        logger.info("pair OCP: a pair without a constraint came to %.3f m; solving again with "
+                    "it", solved.knot_distance)  # fmt: skip
+        init = solved.solutions
+        also = tuple(s.q for s in init)
+    return pair, solved
+
+
 def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
                    check: bool = True) -> PairSolution:  # fmt: skip
     """Solve ``pair`` from ``starts`` (one solution per arm) and check each arm's solution
@@ -232,5 +279,5 @@ def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
     return out
 
 
-__all__ = ["KNOT_MARGIN", "NEAR", "PairOCP", "PairSolution", "build_pair_ocp",
+__all__ = ["KNOT_MARGIN", "NEAR_MARGIN", "PairOCP", "PairSolution", "build_pair_ocp", "couple",
            "cover_distances", "pair_covers", "solve_pair_ocp"]  # fmt: skip

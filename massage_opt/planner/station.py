@@ -26,13 +26,7 @@ import numpy as np
 from massage_opt.errors import InvalidInput, SolverFailure
 from massage_opt.model.collision import MIN_DISTANCE
 from massage_opt.model.station import Arm, Station
-from massage_opt.ocp.pair import (
-    PairSolution,
-    build_pair_ocp,
-    cover_distances,
-    pair_covers,
-    solve_pair_ocp,
-)
+from massage_opt.ocp.pair import PairSolution, couple, cover_distances, pair_covers
 from massage_opt.planner.feasibility import Achievable, find_achievable
 from massage_opt.planner.plan import Plan, plan, plan_from_solution, resolve_problem
 from massage_opt.problem import Problem
@@ -213,9 +207,8 @@ def station_feasibility(
     figures, status = {}, {}
     for objective, key in (("min_period", "frequency"), ("max_amplitude", "amplitude")):
         starts = (found[a][key], found[b][key])
-        pair = build_pair_ocp((problems[a], problems[b]), arm_pair, starts, knots=N,
-                              min_distance=min_distance, objective=objective, **options)
-        solved = solve_pair_ocp(pair, starts)
+        _, solved = couple((problems[a], problems[b]), arm_pair, starts, knots=N,
+                           min_distance=min_distance, objective=objective, **options)
         status[key] = solved.status
         sol = solved.solutions[0]
         ok = solved.template_met
@@ -257,14 +250,8 @@ def _plan_pair(
         for n in names:
             plans[n].meta["pair"] = {"knot_distance": solved.knot_distance, "sphere_pairs": 0}
         return plans, solved
-    pair = build_pair_ocp(
-        (problems[a], problems[b]),
-        arm_pair, starts, knots=plans[a].info.knots, min_distance=min_distance, **speed,
-    )  # fmt: skip
-    for ocp, start in zip(pair.ocps, starts, strict=True):
-        ocp.set_template(start.period, start.amplitude)
-        ocp.hold_template(start.template_met)
-    solved = solve_pair_ocp(pair, starts)
+    pair, solved = couple((problems[a], problems[b]), arm_pair, starts, hold=True,
+                          knots=plans[a].info.knots, min_distance=min_distance, **speed)
     if not solved.template_met:
         raise SolverFailure("ipopt", solved.status, "the two-arm OCP did not converge from the "
                             "single-arm plans; lower min_distance or move the bases apart")
