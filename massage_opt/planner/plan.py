@@ -30,7 +30,12 @@ from massage_opt.model.kinematics import frame_placements
 from massage_opt.model.robot import load_robot
 from massage_opt.ocp import OCP, OCPSolution, build_ocp, solve_ocp
 from massage_opt.ocp.template import CycleForce, TemplateSample
-from massage_opt.planner.feasibility import NEAREST_MARGIN, Achievable, find_achievable
+from massage_opt.planner.feasibility import (
+    NEAREST_MARGIN,
+    PERIOD_START,
+    Achievable,
+    find_achievable,
+)
 from massage_opt.problem import Problem, load_problem
 from massage_opt.units import SERVO_PERIOD
 
@@ -287,6 +292,8 @@ def plan(
     requested = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
     meta = plan_meta(problem)
     accepted = False
+    if not sol.template_met and warm_start is None:
+        sol = _continued(ocp, sol)
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing
         logger.info("%s: the fit missed the template at %.3g Hz; the feasibility OCPs "
@@ -322,6 +329,24 @@ def plan(
             meta["nearest_kept"] = "amplitude" if mode == "frequency" else "frequency"
     info = plan_info(ocp, robot, Request(**requested), accepted)
     return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
+
+
+def _continued(ocp: OCP, missed: OCPSolution) -> OCPSolution:
+    """A cold fit that missed its template may have started in the wrong basin (the beat
+    from the home turn): the same start on a cycle :data:`PERIOD_START` times slower, then
+    back to the requested cycle from there. A template met that way proves the request
+    feasible without the feasibility OCPs; otherwise ``missed`` stands."""
+    period = ocp.period
+    ocp.set_template(PERIOD_START * period)
+    slow = solve_ocp(ocp)
+    ocp.set_template(period)
+    if not slow.template_met:
+        return missed
+    sol = solve_ocp(ocp, warm_start=slow)
+    logger.info("%s: the fit %s the template from a cycle %.3g times slower",
+                ocp.problem.technique, "met" if sol.template_met else "missed",
+                PERIOD_START)  # fmt: skip
+    return sol if sol.template_met else missed
 
 
 def plan_info(ocp: OCP, robot: Any, requested: Request, accepted: bool) -> PlanInfo:
