@@ -105,6 +105,27 @@ def test_lenient_reader_of_hand_made_files(tmp_path, content, t1, force):
     np.testing.assert_array_equal(rec.force, force)
 
 
+def test_a_long_hand_made_file_costs_little_more_than_its_text(tmp_path):
+    """The lenient reader (a user's own recording) keeps its data lines as text and reads
+    them with NumPy: reading a file allocates under 200 bytes a row, its text included
+    (measured 141; a list of cells per row took 450), by Python's own allocation count."""
+    import tracemalloc
+
+    n = 100_000
+    path = tmp_path / "long.csv"
+    path.write_text("time_s,force_N\n" + "".join(
+        f"{k / 1000:.6f},{20 + np.sin(k / 100):.4f}\n" for k in range(n)))  # fmt: skip
+    tracemalloc.start()
+    try:
+        rec = load_recording(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak / n < 200, f"{peak / n:.0f} bytes a row"
+    assert rec.t.shape == (n,) and rec.t[-1] == pytest.approx((n - 1) / 1000)
+    assert rec.force[1] == pytest.approx(20 + np.sin(0.01), abs=1e-4)
+
+
 def test_hand_written_instrument_export(tmp_path):
     path = tmp_path / "export.csv"
     path.write_text(

@@ -47,6 +47,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -233,7 +234,10 @@ def _text(value: Any) -> str:
 def _load_lenient(path: Path, text: str) -> Recording:
     meta: dict[str, str] = {}
     header: list[str] | None = None
-    rows: list[tuple[int, list[str]]] = []
+    # the data lines as text, with their numbers: a list of cells per row took 530 bytes a
+    # row (a 2-million-row file: 1.06 GB, 11 s)
+    body: list[str] = []
+    numbers = array("l")
     sep = ","
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
@@ -256,23 +260,50 @@ def _load_lenient(path: Path, text: str) -> Recording:
                         "[N] (or add a header row 'time_s,force_N')",
                     )
                 header = ["time_s", "force_n"]
-                rows.append((number, line.split(sep)))
+                body.append(line)
+                numbers.append(number)
             else:
                 header = [c.lower() for c in cells]
             continue
         if line.startswith("#"):
             continue
-        rows.append((number, line.split(sep)))
+        body.append(line)
+        numbers.append(number)
+    del text
     if header is None:
         raise FileFormatError(
             path, "empty file: expected a header row 'time_s,force_N' and data rows"
         )
     time_col, force_col = _find_columns(path, header)
-    _check_rows(path, len(rows))
+    _check_rows(path, len(body))
     scale = _TIME_COLUMNS[header[time_col]]
-    t = np.empty(len(rows))
-    f = np.empty(len(rows))
-    for k, (number, cells) in enumerate(rows):
+    try:  # NumPy's C reader; a cell that is not a number is then found row by row
+        values = np.loadtxt(body, delimiter=sep, usecols=(time_col, force_col), dtype=float,
+                            ndmin=2, comments=None)  # fmt: skip
+        t, f = values[:, 0].copy(), values[:, 1].copy()
+    except ValueError:
+        t, f = _by_row(path, body, numbers, sep, time_col, force_col)
+    t *= scale
+    _check_values(path, t, f, numbers)
+    known = {"synthetic", "technique", "source", "description"}
+    return Recording(
+        t=t,
+        force=f,
+        synthetic=meta.get("synthetic", "false").lower() in ("true", "yes", "1"),
+        source=meta.get("source", str(path)),
+        description=meta.get("description", ""),
+        technique=meta.get("technique") or None,
+        meta={k: v for k, v in meta.items() if k not in known},
+    )
+
+
+def _by_row(path: Path, body: Sequence[str], numbers: Sequence[int], sep: str, time_col: int,
+            force_col: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The time and force columns read row by row, raising at the first cell that is not
+    a finite number (the time's before the force's)."""
+    t, f = np.empty(len(body)), np.empty(len(body))
+    for k, (number, line) in enumerate(zip(numbers, body, strict=True)):
+        cells = line.split(sep)
         for col, out, name in ((time_col, t, "time"), (force_col, f, "force")):
             try:
                 value = float(cells[col])
@@ -284,18 +315,7 @@ def _load_lenient(path: Path, text: str) -> Recording:
             if not np.isfinite(value):
                 raise FileFormatError(path, _not_finite(number, name, value))
             out[k] = value
-    t *= scale
-    _check_values(path, t, f, [number for number, _ in rows])
-    known = {"synthetic", "technique", "source", "description"}
-    return Recording(
-        t=t,
-        force=f,
-        synthetic=meta.get("synthetic", "false").lower() in ("true", "yes", "1"),
-        source=meta.get("source", str(path)),
-        description=meta.get("description", ""),
-        technique=meta.get("technique") or None,
-        meta={k: v for k, v in meta.items() if k not in known},
-    )
+    return t, f
 
 
 def _numbers(cells: list[str]) -> bool:
