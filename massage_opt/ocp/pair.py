@@ -6,13 +6,14 @@ template, skin and the links' clearances); the pair adds, at every knot, that th
 covering one arm (:class:`~massage_opt.model.spheres.SphereCover`, conservative: their
 distance never exceeds the geometries') stay ``min_distance`` [m] from the other's. Only
 the sphere pairs that come near each other at a knot on the starting paths are constrained
-there (:data:`NEAR_MARGIN`; a link near the base never meets the other arm): the beat's
-pair had 10365 distance constraints over its 60 knots with every pair near at any knot
-constrained at all of them, and 1328 this way, and its build and solve went from 15.8 s
-to 9.2 s (solver creation, CasADi's expansion and derivatives, was half). The final trajectory is
-checked independently, on every 8 ms sample, with the exact geometry
-(:class:`~massage_opt.model.collision.StationGeometry`). The objective is the sum of the
-arms'; both arms share the period (the knot interval is one parameter per arm, set alike).
+there (:data:`NEAR_MARGIN`; a link near the base never meets the other arm). The two-arm
+beat's pair had 10365 distance constraints over its 60 knots when every pair within 15 cm
+at any knot was constrained at all of them, and has 1780; its build and solve went from
+15.8 s to 10.6 s (about half of it is the solver's creation: CasADi's expansion and
+derivatives). The final trajectory is checked independently, on every 8 ms sample, with
+the exact geometry (:class:`~massage_opt.model.collision.StationGeometry`). The objective
+is the sum of the arms'; both arms share the period (the knot interval is one parameter
+per arm, set alike).
 """
 
 from __future__ import annotations
@@ -186,7 +187,8 @@ def build_pair_ocp(
     covers = pair_covers(arms)
     wide = min_distance + KNOT_MARGIN + NEAR_MARGIN
     paths = tuple(_resample(s.q, N + 1) for s in starts)
-    close = _near_pairs(covers, paths, wide if near is None else float(near))  # type: ignore[arg-type]
+    reach = wide if near is None else float(near)
+    close = _near_pairs(covers, paths, reach)  # type: ignore[arg-type]
     if also is not None:
         close |= _near_pairs(covers, tuple(_resample(q, N + 1) for q in also), wide)
     close = close[:N]  # X[N] is X[0]

@@ -44,6 +44,11 @@ logger = logging.getLogger(__name__)
 PLAN_FORMAT = "massage_opt.plan"
 PLAN_VERSION = 2
 
+#: The cycle's period, in requested periods, of the steps back to the request from a
+#: cold fit that missed (:func:`_continued`): at 30 knots the beat's arm met its template
+#: at 2x and missed it jumping to 1x straight away.
+CONTINUATION = (PERIOD_START, 1.5, 1.2, 1.0)
+
 
 @dataclass(frozen=True)
 class Request:
@@ -334,19 +339,21 @@ def plan(
 def _continued(ocp: OCP, missed: OCPSolution) -> OCPSolution:
     """A cold fit that missed its template may have started in the wrong basin (the beat
     from the home turn): the same start on a cycle :data:`PERIOD_START` times slower, then
-    back to the requested cycle from there. A template met that way proves the request
-    feasible without the feasibility OCPs; otherwise ``missed`` stands."""
+    back to the requested cycle in :data:`CONTINUATION` steps, each from the last. A
+    template met that way proves the request feasible without the feasibility OCPs;
+    otherwise ``missed`` stands."""
     period = ocp.period
-    ocp.set_template(PERIOD_START * period)
-    slow = solve_ocp(ocp)
+    sol: OCPSolution | None = None
+    for factor in CONTINUATION:
+        ocp.set_template(factor * period)
+        sol = solve_ocp(ocp, warm_start=sol)
+        if not sol.template_met:
+            break
     ocp.set_template(period)
-    if not slow.template_met:
-        return missed
-    sol = solve_ocp(ocp, warm_start=slow)
+    met = sol is not None and sol.template_met
     logger.info("%s: the fit %s the template from a cycle %.3g times slower",
-                ocp.problem.technique, "met" if sol.template_met else "missed",
-                PERIOD_START)  # fmt: skip
-    return sol if sol.template_met else missed
+                ocp.problem.technique, "met" if met else "missed", PERIOD_START)  # fmt: skip
+    return sol if met and sol is not None else missed
 
 
 def plan_info(ocp: OCP, robot: Any, requested: Request, accepted: bool) -> PlanInfo:
