@@ -17,7 +17,6 @@ from massage_opt.errors import CollisionError, InvalidInput, UnknownName
 from massage_opt.model.collision import StationGeometry
 from massage_opt.model.kinematics import frame_jacobian, frame_pose, solve_ik
 from massage_opt.model.station import load_station
-from massage_opt.ocp import build_ocp, solve_ocp
 from massage_opt.ocp.pair import KNOT_MARGIN, couple, cover_distances, pair_covers
 from massage_opt.pipeline import prepare_station, run_station
 from massage_opt.planner import feasibility
@@ -250,27 +249,6 @@ def test_bilateral_press_moves_both_palms_in_step(station):
     else:
         assert prepared.distances.ok and prepared.distances.minimum == 0.015
         assert float(np.min(prepared.distances.arm_arm)) >= 0.015
-
-
-@pytest.mark.parametrize("knots", [30, 40])
-def test_a_missed_cold_fit_continued_from_a_slower_cycle_skips_the_feasibility_search(
-    station, knots
-):
-    """The left arm's share of the two-arm beat (1.39 Hz at 16.5 cm) is feasible, but its
-    cold fit from the home turn misses the template. From a cycle twice as slow, the same
-    start meets it, and the plan steps back to the request from there without the
-    feasibility OCPs (no search in the plan's meta); the plan meets its template and is
-    checked like any other. (At 30 knots one step from 2x to 1x missed.)"""
-    limits = SafetyLimits.from_scene(station.scene)
-    problem = arm_problems(load_problem("beat").with_solver(knots=knots), station)["left"]
-    arm = station.arm("left")
-    speed = {"tool_speed": limits.contact_speed("lumbar"), "near_distance": limits.near_distance}
-    cold = solve_ocp(build_ocp(problem, arm.robot, arm.scene, **speed))
-    assert not cold.template_met  # what the continuation is for
-    planned = plan(problem, arm.robot, arm.scene, **speed)
-    assert "feasibility" not in planned.meta and not planned.info.accepted_nearest
-    assert planned.solution.template_met and planned.max_violation < 1e-6
-    assert planned.frequency == pytest.approx(problem.timing.frequency)
 
 
 def test_a_sphere_pair_left_out_that_comes_too_close_gets_its_constraint(station):

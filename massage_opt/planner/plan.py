@@ -30,12 +30,7 @@ from massage_opt.model.kinematics import frame_placements
 from massage_opt.model.robot import load_robot
 from massage_opt.ocp import OCP, OCPSolution, build_ocp, solve_ocp
 from massage_opt.ocp.template import CycleForce, TemplateSample
-from massage_opt.planner.feasibility import (
-    NEAREST_MARGIN,
-    PERIOD_START,
-    Achievable,
-    find_achievable,
-)
+from massage_opt.planner.feasibility import NEAREST_MARGIN, Achievable, find_achievable
 from massage_opt.problem import Problem, load_problem
 from massage_opt.units import SERVO_PERIOD
 
@@ -43,11 +38,6 @@ logger = logging.getLogger(__name__)
 
 PLAN_FORMAT = "massage_opt.plan"
 PLAN_VERSION = 2
-
-#: The cycle's period, in requested periods, of the steps back to the request from a
-#: cold fit that missed (:func:`_continued`): at 30 knots the beat's arm met its template
-#: at 2x and missed it jumping to 1x straight away.
-CONTINUATION = (PERIOD_START, 1.5, 1.2, 1.0)
 
 
 @dataclass(frozen=True)
@@ -297,8 +287,6 @@ def plan(
     requested = {"frequency": 1.0 / ocp.period, "amplitude": ocp.template.amplitude}
     meta = plan_meta(problem)
     accepted = False
-    if not sol.template_met and warm_start is None:
-        sol = _continued(ocp, sol)
     if not sol.template_met:
         # the feasibility OCPs decide; a solve that missed the template proves nothing
         logger.info("%s: the fit missed the template at %.3g Hz; the feasibility OCPs "
@@ -334,26 +322,6 @@ def plan(
             meta["nearest_kept"] = "amplitude" if mode == "frequency" else "frequency"
     info = plan_info(ocp, robot, Request(**requested), accepted)
     return plan_from_solution(ocp, sol, info, meta, time.perf_counter() - t0)
-
-
-def _continued(ocp: OCP, missed: OCPSolution) -> OCPSolution:
-    """A cold fit that missed its template may have started in the wrong basin (the beat
-    from the home turn): the same start on a cycle :data:`PERIOD_START` times slower, then
-    back to the requested cycle in :data:`CONTINUATION` steps, each from the last. A
-    template met that way proves the request feasible without the feasibility OCPs;
-    otherwise ``missed`` stands."""
-    period = ocp.period
-    sol: OCPSolution | None = None
-    for factor in CONTINUATION:
-        ocp.set_template(factor * period)
-        sol = solve_ocp(ocp, warm_start=sol)
-        if not sol.template_met:
-            break
-    ocp.set_template(period)
-    met = sol is not None and sol.template_met
-    logger.info("%s: the fit %s the template from a cycle %.3g times slower",
-                ocp.problem.technique, "met" if met else "missed", PERIOD_START)  # fmt: skip
-    return sol if met and sol is not None else missed
 
 
 def plan_info(ocp: OCP, robot: Any, requested: Request, accepted: bool) -> PlanInfo:
