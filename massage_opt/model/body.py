@@ -298,10 +298,7 @@ class Scene:
         """Outward (upward) unit normal (3,) of the skin at (x, y) [m]; for arrays of
         points, shape (..., 3)."""
         if isinstance(x, float) and isinstance(y, float):  # the controller's, every period
-            gx = 0.0
-            for a, c, w in _BUMPS:
-                gx = gx + a * math.exp(-(((x - c) / w) ** 2)) * (-2.0 * (x - c) / w**2)
-            gy = -2.0 * _LATERAL_CURVATURE * y
+            gx, gy = _gradient(x, y)
             norm = math.sqrt(gx * gx + gy * gy + 1.0)
             return np.array([-gx / norm, -gy / norm, 1.0 / norm])
         gx, gy = _gradient(np.asarray(x, float), np.asarray(y, float))

@@ -398,7 +398,7 @@ class Watchdog:
         # Contact lost: only after contact was made while expected; "lost" is below a
         # fraction of f_d (the hand's inertia alone reads a few N on a moving wrist).
         if inp.contact_expected:
-            lost_below = max(self.contact_threshold, self.contact_fraction * f_d)
+            lost_below = self._lost_below(f_d)
             if force >= self.contact_threshold:
                 self._contact_made = True
             if force >= lost_below:
@@ -413,6 +413,10 @@ class Watchdog:
             self._contact_made, self._no_contact_since = False, None
         out += self._check_trust(t, inp, raw, fresh)
         return out
+
+    def _lost_below(self, f_d: float) -> float:
+        """The compressive force [N] under which contact counts as lost at desired ``f_d``."""
+        return max(self.contact_threshold, self.contact_fraction * f_d)
 
     def _check_trust(
         self, t: float, inp: SafetyInput, raw: np.ndarray, fresh: bool
@@ -443,7 +447,7 @@ class Watchdog:
             pressing = float(raw[:3] @ n) if n is not None else float(raw[0])
             # under the contact-lost level the contact check judges it (a body that drops
             # away reads the same as a sensor that lies)
-            lost_below = max(self.contact_threshold, self.contact_fraction * inp.desired_force)
+            lost_below = self._lost_below(inp.desired_force)
             under = (inp.contact_expected and pressing >= lost_below
                      and pressing < float(expected) - self.plausible_margin)  # fmt: skip
             self._implausible = self._implausible + 1 if under else 0

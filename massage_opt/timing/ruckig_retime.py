@@ -67,10 +67,14 @@ def _vector(name: str, value, n: int) -> np.ndarray:
 
 def _input(limits: JointLimits) -> ruckig.InputParameter:
     inp = ruckig.InputParameter(limits.n)
+    _write_limits(inp, limits)
+    return inp
+
+
+def _write_limits(inp: ruckig.InputParameter, limits: JointLimits) -> None:
     inp.max_velocity = limits.velocity.tolist()
     inp.max_acceleration = limits.acceleration.tolist()
     inp.max_jerk = limits.jerk.tolist()
-    return inp
 
 
 def _clip_target(state: JointState, limits: JointLimits) -> JointState:
@@ -324,9 +328,7 @@ class OnlineFilter:
             raise InvalidInput("limits", getattr(limits, "n", type(limits).__name__),
                                f"a JointLimits of {self.limits.n} joints")  # fmt: skip
         self.limits = limits
-        self._inp.max_velocity = limits.velocity.tolist()
-        self._inp.max_acceleration = limits.acceleration.tolist()
-        self._inp.max_jerk = limits.jerk.tolist()
+        _write_limits(self._inp, limits)
 
     def reset(self, q, dq=None, ddq=None) -> JointState:
         """Set the current state (velocities and accelerations default to 0) [rad, rad/s,
