@@ -27,12 +27,12 @@ def _tool_pose(scene, tool: str, x: float, y: float, depth: float) -> pin.SE3:
                    scene.surface_point(x, y) + depth * z)  # fmt: skip
 
 
-def _place(world: World, tool: str, depth: float) -> np.ndarray:
+def _place(world: World, tool: str, depth: float, spot=SPOT, q0=None) -> np.ndarray:
     """Put the first arm (reset, no motion) with ``tool`` ``depth`` [m] into the skin at
-    :data:`SPOT`; its joint configuration."""
+    ``spot`` (x, y) [m]; its joint configuration."""
     robot, scene = world.robot, world.scene
-    target = scene.robot_base.inverse() * _tool_pose(scene, tool, *SPOT, depth)
-    q = solve_ik(robot, target, tool, restarts=4).q
+    target = scene.robot_base.inverse() * _tool_pose(scene, tool, *spot, depth)
+    q = solve_ik(robot, target, tool, q0=q0, restarts=4).q
     for j, qi in zip(world.arm_joints, q, strict=True):
         pb.resetJointState(world.body, j, float(qi), 0.0, physicsClientId=world.client)
     return q
@@ -106,6 +106,31 @@ def test_the_hand_and_the_wrist_feel_it_steadily(world, scene):
     assert abs(np.mean(wrist) - np.mean(true)) < 0.05 * np.mean(true)
 
 
+def test_a_palm_across_a_region_boundary_meets_both_laws(world, scene):
+    """Slid in 5 mm steps from the lumbar region over its boundary with the softer hip
+    (x = 0.54 m), the palm's force over the lumbar law at its indentation goes from 1 to
+    the hip's ratio (0.75) gradually: the palm meets each law with the
+    share of the probes over its region. (Before, the region under the deepest probe gave
+    the whole law, and the push stroke's force stepped by 25 % as it crossed.)"""
+    lumbar, hip = scene.region("lumbar"), scene.region("hip")
+    assert lumbar.x_range[1] == hip.x_range[0] == 0.54
+    ratio, q = [], None
+    for x in np.arange(0.46, 0.6201, 0.005):  # the hand (palm and fingers) spans 16 cm
+        q = _place(world, "palm", 0.008, (x, 0.05), q)
+        for _ in range(_FULL_STEPS):  # a full evaluation at this place, then a steady read
+            state = world.tissue.step()
+        assert state.force[0] > 10.0
+        ratio.append(state.force[0] / lumbar.tissue.force(state.depth[0]))
+    ratio = np.array(ratio)
+    soft = hip.tissue.stiffness / lumbar.tissue.stiffness
+    assert ratio[0] == pytest.approx(1.0, rel=1e-9)
+    assert ratio[-1] == pytest.approx(soft, rel=1e-9)
+    # the probes are a 1 cm grid: the share moves in steps, up by 1e-3 where the depths
+    # under a row shift, but never by more than a fraction of the laws' difference
+    assert np.all(np.diff(ratio) < 0.01)
+    assert np.max(np.abs(np.diff(ratio))) < 0.2 * (1.0 - soft)
+
+
 def test_stiffness_shift_and_removal(world, scene):
     _place(world, "palm", 0.01)
     world.tissue.step()
@@ -153,15 +178,16 @@ def test_unknown_tissue_model_is_named(robot, scene):
 
 # Side by side: each technique's first seconds of contact on both models, at the suite's
 # 30 knots. The tolerances hold what was measured with margin (press: the plates differ
-# by 0.42 N RMS, tracking 0.36 N on the skin against 0.20 N on the patches; push: 5.1 N,
-# 7.9 N against 6.6 N): the patch layer's caps are up to 1 mm bumpy and each patch
-# carries 50 g; the skin is smooth and massless, and its flat palm in the lumbar hollow is
-# pushed along the rim's skin normal, a few degrees off the palm's (the plate reads the
-# law, the wrist its share along the palm's normal).
+# by 0.42 N RMS, tracking 0.36 N on the skin against 0.18 N on the patches; push: 3.2 N,
+# 6.3 N against 6.5 N; before the skin's probes met each region's law its force stepped
+# at the lumbar/hip boundary: 5.1 N, 7.7 N): the patch layer's caps are up to 1 mm bumpy
+# and each patch carries 50 g; the skin is smooth and massless, and its flat palm in the
+# lumbar hollow is pushed along the rim's skin normal, a few degrees off the palm's (the
+# plate reads the law, the wrist its share along the palm's normal).
 SIDE_BY_SIDE = {
     # technique: (simulated time [s], plate RMS difference [N], tracking margin [N])
     "press": (10.0, 0.75, 0.3),
-    "push": (7.5, 7.0, 2.0),
+    "push": (7.5, 4.5, 1.0),
 }
 
 

@@ -9,12 +9,16 @@ the PyBullet links that carry them. Every physics step, for each arm:
 
 * a probe's depth is ``r - c``, with ``c`` the clearance of its centre along the skin
   normal (``(z - h(x, y)) n_z``); the hand's indentation ``x`` is the deepest probe's;
-* the force is the region law ``F = k x^n (1 + lam xdot)`` (the region under the deepest
-  probe, its stiffness factor), plus a stiff stop past the tissue's thickness, with
-  ``xdot`` the indentation's change over the last physics step (``x`` is the maximum of
-  continuous functions, so it is continuous even when the deepest probe changes);
+* the force is the region law ``F = k x^n (1 + lam xdot)`` (with each region's stiffness
+  factor), plus a stiff stop past the tissue's thickness, with ``xdot`` the indentation's
+  change over the last physics step (``x`` is the maximum of continuous functions, so it
+  is continuous even when the deepest probe changes);
 * it is shared among the probes that are in, each ``x_i^n / sum x_j^n`` (as
-  :class:`~massage_opt.sim.tissue.TissueLayer` shares it among its patches), pushes along
+  :class:`~massage_opt.sim.tissue.TissueLayer` shares it among its patches), and each
+  probe's share meets the law of the region under that probe: a hand across a region
+  boundary feels the share-weighted mix of the two laws, as on the patch layer, instead of
+  a step from one law to the other when its deepest probe crosses (the push stroke crosses
+  from the lumbar region to the hip, whose tissue is 25 % softer); the force pushes along
   their share-weighted skin normal (a flat palm in the lumbar hollow rests on its rim:
   the normals of the rim's two sides cancel sideways) and is applied to each probe's link
   at the probes' share-weighted point with ``applyExternalForce``. Oiled skin: no
@@ -45,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from massage_opt._validate import finite_array, positive
-from massage_opt.model.body import Scene, Tissue
+from massage_opt.model.body import Region, Scene, Tissue
 from massage_opt.model.collision import arm_geometry, hand_links
 from massage_opt.sim.tissue import TissueModel
 
@@ -106,8 +110,9 @@ class _Contact:
     """What a full evaluation found: the deepest probe (its link's row, its centre in that
     link's frame [m], its radius [m]), per link in contact (PyBullet link, row, share of
     the force, share-weighted point in the link's frame [m]), the force's direction
-    (world, unit), and the region under the deepest probe with its tissue (all kept until
-    the next full evaluation, 8 ms at most)."""
+    (world, unit), the region under the deepest probe with its tissue, and the laws the
+    force meets: (share of the force, region, its tissue) of each region under a loaded
+    probe (all kept until the next full evaluation, 8 ms at most)."""
 
     row: int
     point: tuple[float, float, float]
@@ -116,6 +121,7 @@ class _Contact:
     normal: tuple[float, float, float]
     region: str
     tissue: Tissue
+    laws: list[tuple[float, str, Tissue]]
     rows: list[int]  # the link rows to read: the deepest probe's first, then the loaded links'
     read: list[int]  # their PyBullet link indices (read every physics step until the next)
 
@@ -371,10 +377,29 @@ class SkinSurface(TissueModel):
         first = int(owner[deepest])
         rows = [first] + [r for _, r, _, _ in points if r != first]
         contact = _Contact(first, tuple(local[deepest].tolist()), float(radii[deepest]), points,
-                           tuple(normal.tolist()), region.name, region.tissue, rows,
+                           tuple(normal.tolist()), region.name, region.tissue,
+                           self._laws(pts, share, region), rows,
                            [int(links[r]) for r in rows])  # fmt: skip
         self._contact[i] = contact
         return contact
+
+    def _laws(self, pts: np.ndarray, share: np.ndarray,
+              deepest: Region) -> list[tuple[float, str, Tissue]]:  # fmt: skip
+        """(share, region name, tissue) of each region under the loaded probes at ``pts``
+        (a region's share: its probes'; a probe off every region meets the deepest's)."""
+        loaded = share > 0.0
+        x, y, w = pts[loaded, 0], pts[loaded, 1], share[loaded]
+        left = np.ones(w.size, dtype=bool)
+        laws = []
+        for region in self.scene.regions.values():  # first match wins, as Scene.region_at
+            (x0, x1), (y0, y1) = region.x_range, region.y_range
+            inside = left & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            if inside.any():
+                laws.append((float(w[inside].sum()), region.name, region.tissue))
+                left &= ~inside
+        if left.any():
+            laws.append((float(w[left].sum()), deepest.name, deepest.tissue))
+        return laws
 
     def _apply(self, i: int, hand: HandProbes, contact: _Contact) -> tuple[float, float]:
         """The law at the contact's deepest probe, where the hand is now, applied to each
@@ -396,11 +421,12 @@ class SkinSurface(TissueModel):
         self._forces[i] = (0.0, 0.0, 0.0)
         if x <= 0.0:
             return 0.0, 0.0
-        tissue = contact.tissue
         rate = (x - self._previous[i]) / self.dt
-        law = self._factor[contact.region] * tissue.stiffness * x**tissue.exponent
-        f = max(law * (1.0 + tissue.damping * rate), 0.0)
-        f += _STOP_STIFFNESS * max(x - tissue.thickness, 0.0)
+        f = 0.0
+        for share, region, tissue in contact.laws:
+            law = share * self._factor[region] * tissue.stiffness * x**tissue.exponent
+            f += max(law * (1.0 + tissue.damping * rate), 0.0)
+        f += _STOP_STIFFNESS * max(x - contact.tissue.thickness, 0.0)
         normal = contact.normal
         self._forces[i] = (f * normal[0], f * normal[1], f * normal[2])
         for link, r, share, at in contact.points:
