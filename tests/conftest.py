@@ -17,6 +17,9 @@ from massage_opt.planner import Plan, feasibility
 from massage_opt.problem import load_problem
 
 KNOTS = 30
+#: The push's lift-off needs the 20 harmonics of its shipped indentation, 4 knots each
+#: (Template.harmonics): at 30 knots the 0.2 s lift-off and landing are smeared over 0.6 s.
+PUSH_KNOTS = 80
 #: The beat the tests run: the expert's 2.79 Hz is beyond one arm (test_ocp checks that),
 #: so a feasible rate.
 BEAT_FREQUENCY = 1.1
@@ -31,7 +34,7 @@ class _Lazy(Mapping[str, Prepared]):
 
     def __getitem__(self, name: str) -> Prepared:
         if name not in self._done:
-            problem = load_problem(name).with_solver(knots=KNOTS)
+            problem = load_problem(name).with_solver(knots=PUSH_KNOTS if name == "push" else KNOTS)
             if name == "beat":
                 problem = dataclasses.replace(
                     problem, timing=dataclasses.replace(problem.timing, frequency=BEAT_FREQUENCY)

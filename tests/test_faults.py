@@ -29,6 +29,7 @@ from massage_opt.sim.faults import (
     SensorNoise,
     StiffnessStep,
 )
+from massage_opt.techniques import get_technique
 from massage_opt.timing import retime
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
@@ -599,9 +600,11 @@ def test_a_slow_body_rise_under_the_shipped_press_is_given_way_to(robot, scene, 
 def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     """The push's session lands at the stroke's end on a guarded leg and rests there
     before the stroke (its tissue fitted, as the press's). On tissue x3 from the start,
-    unknown to the controller, the stroke then runs without an event or lift-off, within
-    a few times the nominal tracking error; landing in motion, as before, it met the
-    tissue at 130 N and lost contact."""
+    unknown to the controller, the stroke then runs without an event, within a few times
+    the nominal tracking error, and leaves the body only where the plan lifts it off (the
+    stroke's near end, f_d under the push's lift-off force); landing in motion, as before,
+    it met the tissue at 130 N and lost contact. (Winding the force loop up while the palm
+    was lifted off made the next landing 92 N for 42 N, and contact was lost after it.)"""
     from massage_opt.sim.faults import parse_fault
 
     traj = setup[3]["push"]
@@ -619,12 +622,17 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     judged = safety_margin(stiff, setup[1], setup[2])
     assert judged.first_event is None and judged.completed, judged
     assert judged.peak_true_force < 0.5 * judged.limit, judged
-    assert float(np.min(stiff.true_force[stiff.mask("technique")])) > 3.0  # no lift-off
-    # On the patch layer the push's fit reads 1.45-1.5x the law on every patient (the
-    # README's "Still open"), so it is checked against the nominal patient's reading:
-    # the tangent stiffness of a power law k x^1.5 scaled by 3 is 3^(2/3) = 2.08 times
+    # no lift-off but the planned one: the correction for the stiffer tissue (-5 mm) moves
+    # it earlier, the palm leaving while f_d is 15 N rather than the lift-off force (5 N)
+    tech = stiff.mask("technique")
+    lift_t = stiff.t[tech & (stiff.f_d < get_technique("push").lift_force)]
+    near_lift = np.min(np.abs(stiff.t[:, None] - lift_t[None, :]), axis=1) < 0.1
+    assert lift_t.size and float(np.min(stiff.true_force[tech & ~near_lift])) > 3.0
+    # The push judges its patient by the dwell's depth ratio (its fit read 1.45-1.5x the
+    # law on the patch layer): the tangent stiffness of a power law k x^1.5 scaled by 3 is
+    # 3^(2/3) = 2.08 times the model's, and the nominal patient is the model's
     ratio = stiff.meta["controller"]["stiffness_ratio"]
-    relative = ratio / nominal.meta["controller"]["fitted_ratio"]
-    assert 0.75 * 3.0 ** (1 / 1.5) < relative < 1.25 * 3.0 ** (1 / 1.5), (ratio, relative)
+    assert 0.75 * 3.0 ** (1 / 1.5) < ratio < 1.25 * 3.0 ** (1 / 1.5), ratio
+    assert nominal.meta["controller"]["stiffness_ratio"] == 1.0
     print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
     assert tracking(stiff) < 3.0 * tracking(nominal), (tracking(nominal), tracking(stiff))

@@ -97,10 +97,14 @@ def test_cycle_is_periodic_and_follows_its_technique(plans, scene, technique):
     assert p.t[0] == 0 and p.t[-1] == pytest.approx(p.period)
     target = scene.targets[p.info.target]
     if technique == "push":
-        # x = x0 + A sin(wt) along the body: 20 cm of travel, centred on the target
+        # x = x0 - A cos(wt) along the body: 20 cm of travel, centred on the target, from
+        # the near end, where the palm lifts off and lands
         travel = np.ptp(p.tool_position[:, 0])
         assert travel == pytest.approx(0.20, abs=0.006)
         assert np.mean(p.tool_position[:, 0]) == pytest.approx(target.position[0], abs=0.003)
+        assert p.tool_position[0, 0] == pytest.approx(target.position[0] - 0.10, abs=0.003)
+        assert p.f_d[0] == 0.0 and np.argmax(p.tool_position[:, 0]) == pytest.approx(
+            len(p.t) // 2, abs=1)
         assert p.frequency == pytest.approx(0.36)
     if technique == "press":
         # on the normal through the target, indentation for f_d from the nominal tissue

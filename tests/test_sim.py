@@ -14,6 +14,7 @@ from massage_opt.errors import UnknownName
 from massage_opt.model.body import default_scene
 from massage_opt.sim.sensors import ForcePlate, WristSensor
 from massage_opt.sim.tissue import TissueLayer
+from massage_opt.techniques import get_technique
 
 pb = pytest.importorskip("pybullet")
 
@@ -221,8 +222,15 @@ def test_push_strokes_along_the_body_in_contact(runs):
     assert not [e for e in log.events if e["kind"] == "safety"]
     tech = log.mask("technique")
     assert np.ptp(log.tool_pose[tech, 0]) > 0.15  # a ~20 cm stroke
+    # the palm lifts off at the stroke's near end, where it is at rest along the body (the
+    # plan raises it where f_d is under the push's lift-off force), and only there
+    target = scene.targets[p["push"].info.target].position
+    lift = tech & (log.f_d < get_technique("push").lift_force)
+    assert lift.any() and log.plate_force[lift].min() < 0.5
+    assert np.all(np.abs(log.tool_pose[lift, 0] - (target[0] - 0.10)) < 0.01)
+    pressing = tech & (log.f_d > 15.0)
+    assert log.plate_force[pressing].min() > 5.0
     c = _contact(log)
-    assert log.plate_force[c].min() > 0.0  # never lost contact
     assert abs(log.plate_force[c].mean() - log.f_d[c].mean()) < 0.3 * log.f_d[c].mean()
 
 

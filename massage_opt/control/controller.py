@@ -95,6 +95,10 @@ CATCH_UP = 0.05
 LOOKAHEAD = 0.3
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
+#: After a planned lift-off the tool has landed once the wrist reads this share of f_d
+#: (the force loop resumes then; from the first touch, 3 N, the push on the skin tracked
+#: at 2.6 N RMS, from 0.9 f_d at 1.9 N).
+LANDED_FRACTION = 0.9
 #: Planned clearance under which a measured force is taken as contact [m].
 NEAR_SKIN = 0.01
 #: The re-tare averages the wrist readings over this long before the tool comes within
@@ -250,6 +254,8 @@ class MassageController:
             self.beat.bind(stroke)
             self._turn_axis = scene.robot_base.rotation.T @ axis
         self._vibration = bool(kind and kind.vibration)
+        self._lift_force = kind.lift_force if kind else 0.0
+        self._airborne = False  # lifted off by the plan, not landed again yet
         # a turn pivots at the flange: where the arm's own end effector turns
         self._ik = OffsetIK(robot, self.tool, pivot=robot.flange_frame)
         self._on_body = ToolOnBody(robot, self.tool, scene)
@@ -402,6 +408,15 @@ class MassageController:
         self._touch_count = self._touch_count + 1 if near and f_e > CONTACT_FORCE else 0
         self._touching = self._touching or self._touch_count >= 3
         active = f_ctrl > 0.0 and (f_d > 0.0 or self._touching)
+        # from where the plan lifts the tool off (the push's stroke end) until it has landed
+        # again the force loop holds its correction: the force it misses there is the
+        # plan's, and winding it up in the air made the next landing twice f_d on a stiffer
+        # patient and lost contact after it
+        if phase == "technique" and f_d < self._lift_force:
+            self._airborne = True
+        elif self._airborne and f_e >= LANDED_FRACTION * f_d:
+            self._airborne = False
+        lifting = self._airborne
         ctrl, hold = self.admittance, self._hold
         if self.beat is not None:
             strike = self.beat.command(k, t, f_d, f_e)
@@ -410,7 +425,7 @@ class MassageController:
         elif active:
             if self._vibration:
                 vibration = self._vibrate(k, t, f_d, f_e, f_ctrl, events)
-            else:
+            elif not lifting:
                 self._x_c = ctrl.step(f_e, self._reference_at(obs.wrist_stamp, f_ctrl,
                                                               f_d_given))  # fmt: skip
             phi = hold.state.phi if self.vibrating else ctrl.state.phi
@@ -434,24 +449,28 @@ class MassageController:
             self._dwell_force = f_d
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
-        # A stroke's depth is not corrected by the fit: on the suite's patch layer the
-        # push's fit reads 1.45-1.5x the law on every patient (the press's: 0.9-1.0x), and
-        # the correction then made the nominal push worse (8.4 N RMS against 6.9 N) and
-        # lifted the palm off on x3 tissue. Its admittance is still scaled.
-        x_ff = (self._feed_forward(f_d, planned.region)
-                if phase == "technique" and self._on_the_spot else 0.0)  # fmt: skip
+        # A stroke's depth is corrected above its lift-off force only (below it the plan
+        # lifts the palm off, a clearance, not an indentation) and by the law of the
+        # session's region: the law of the region under the tool steps at a boundary.
+        if phase != "technique":
+            x_ff = 0.0
+        elif self._on_the_spot:
+            x_ff = self._feed_forward(f_d, planned.region)
+        elif (self.stiffness_ratio or 1.0) > 1.0:
+            x_ff = self._feed_forward(max(f_d, self._lift_force), self.region)
+        else:
+            x_ff = 0.0
         x_learn = x_ff
         if self.learner is not None and phase == "technique" and k >= self._tech_start:
             # periodic stroke: feed-forward learned from the previous cycles' error
-            x_learn += self.learner.step(k - self._tech_start, f_d - f_e if active else 0.0)
+            error = f_d - f_e if active and not lifting else 0.0
+            x_learn += self.learner.step(k - self._tech_start, error)
         # On a stiffer patient the feed-forward takes back part of the plan's own
         # indentation: plan and feed-forward together use less of each joint than the
         # plan, so they go out unfiltered, and the filter, which has only what the plan
         # leaves (the shipped press's joint 2: 10 % of its jerk at the peak's rise), is
         # left the admittance's correction. Filtered, the feed-forward lagged the rise by
-        # 4 mm: 77 N for 39 N on x3 tissue, and the palm lifted off after it. Not for a
-        # stroke: its feed-forward steps where the region's law changes and at its
-        # profile's lift-off dips, and unfiltered those steps tripped the force rate.
+        # 4 mm: 77 N for 39 N on x3 tissue, and the palm lifted off after it.
         base = x_ff if (self.stiffness_ratio or 1.0) > 1.0 else 0.0
         q_send, dq_send, ddq_send = self._joint_command(
             k, q_ref, dq_ref, ddq_ref, self._x_c + x_learn, normal, self._angle, base
@@ -473,7 +492,7 @@ class MassageController:
                 sensor_stamp=obs.wrist_stamp,
                 q_command=q_send,
                 q_previous=self._q_prev,
-                contact_expected=active,
+                contact_expected=active and not lifting,
                 desired_force=f_d,
                 region=region,
                 sensor_value=obs.wrist_force,
@@ -672,7 +691,8 @@ class MassageController:
         samples (least squares of the body model's law on the measured depth), as a ratio
         to the body model's at the same force; the admittance's mass and damping are
         scaled by it (the loop's dynamics then stay those it was tuned for) and the plan's
-        indentation is corrected for it (:meth:`_feed_forward`)."""
+        indentation is corrected for it (:meth:`_feed_forward`). A stroke's ratio is the
+        dwell's depth ratio instead (below)."""
         x, f = (np.array(v) for v in zip(*self._dwell_fit.values(), strict=True))
         keep = f > CONTACT_FORCE
         if keep.sum() < 5 or np.ptp(x[keep]) < ESTIMATE_SPREAD or self.region is None:
@@ -693,6 +713,15 @@ class MassageController:
         self._dwell_fit = {}
         self.fitted_ratio = ratio
         self._dwell_depth = self._depth_of(self._dwell_force, self.region)
+        if not self._on_the_spot and self._dwell_depth > 0.0:
+            # A stroke is judged by the dwell's depth instead: the body model's depth at the
+            # dwell's force over the depth the force loop settled at (its offset added). A
+            # power law r times as stiff (tangent, at the same force) needs 1/r of the depth.
+            # The push's fit read 1.45-1.5x the law on the patch layer on every patient and
+            # 0.82x on the skin; the depth ratio reads 1.01 (x1), 1.69 (x2, the law 1.59)
+            # and 2.04 (x3, the law 2.08) there.
+            depth = max(self._dwell_depth + self._x_c, 1e-4)
+            ratio = float(np.clip(self._dwell_depth / depth, *ESTIMATE_RANGE))
         if 1.0 / ESTIMATE_DEADBAND < ratio < ESTIMATE_DEADBAND:
             self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
             return
@@ -714,7 +743,7 @@ class MassageController:
         (tangent, at the same force) a power law needs ``1/r`` of the depth: the offset
         [m] that corrects the plan's indentation at ``f_d`` [N] in the ``region`` under
         the tool relative to the dwell's (where the admittance's offset already holds the
-        patient's). A stroke's depth is not corrected (see :meth:`step`)."""
+        patient's). A stroke calls it with at least its lift-off force (see :meth:`step`)."""
         r = self.stiffness_ratio
         if r is None or r == 1.0 or f_d <= 0.0:
             return 0.0

@@ -13,8 +13,11 @@ of the OCP) and at a finer resolution by the independent check.
 - press: on the normal line through the target, at the indentation the nominal tissue
   needs for f_d(t) (``Tissue.depth_for_force``; a feed-forward the admittance loop
   corrects).
-- push (eq. 6): ``x = x0 + A sin(wt)`` along the body through the target, on the skin,
-  at the nominal indentation for f_d(t), the tool z axis along the local inward normal.
+- push (eq. 6): ``x = x0 - A cos(wt)`` along the body through the target (the paper's
+  ``x0 + A sin(wt)`` a quarter period later: the cycle starts at the stroke's near end,
+  where the palm is at rest along the body and the force profile lifts it off and lands
+  it), on the skin, at the nominal indentation for f_d(t), the tool z axis along the
+  local inward normal.
 - vibrate: hold the indentation of the mean force on the target for the whole cycle (the
   hand's vibration module makes the 7.49 Hz oscillation, not the arm; the session's
   approach and retract bring the hand there and away).
@@ -39,6 +42,9 @@ from massage_opt.problem import Problem
 from massage_opt.techniques import get_technique
 
 _GRID = 1024  # samples per cycle of the indentation before band-limiting
+#: The push's lift-off (:meth:`Template._sweep_depth`): under the technique's ``lift_force``
+#: the palm is raised, by LIFT_CLEARANCE [m] above the skin at f_d = 0.
+LIFT_CLEARANCE = 0.003
 
 
 class CycleForce:
@@ -296,11 +302,21 @@ class Template:
         kinks where the skin turns from concave to convex; fed forward raw, the loop rang
         there. Without it the loop had to find a 0-5 mm offset that changes along the
         stroke (the hollow, the flank, the valley before the buttock): 5.1 N RMS of
-        tracking against 3.2 N with it (5 cycles, patches)."""
-        tool = self.problem.tool
-        return self._band_limited(
-            tt, lambda x, y, f: self._depths(x, y, f) - sag(self.scene, tool, x, y), floor=None
-        )
+        tracking against 3.2 N with it (5 cycles, patches).
+
+        Where f_d falls under the technique's ``lift_force`` the palm is raised, up to
+        :data:`LIFT_CLEARANCE` above the skin at f_d = 0: the plan lifts it off (the
+        static inverse alone only brings it to the skin, and the band limit rounds that
+        dip off before it gets there). The series is tapered (Lanczos' sigma factors): a
+        truncated one rings after the lift-off's cusp over the whole stroke."""
+        tool, lift_force = self.problem.tool, self.kind.lift_force
+
+        def depth_of(x: np.ndarray, y: np.ndarray, f: np.ndarray) -> np.ndarray:
+            under = np.maximum(1.0 - f / lift_force, 0.0) if lift_force > 0 else 0.0
+            lift = LIFT_CLEARANCE * under
+            return self._depths(x, y, f) - sag(self.scene, tool, x, y) - lift
+
+        return self._band_limited(tt, depth_of, floor=None, taper=True)
 
     def _hold(self, tt: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vibrate: on the target along the normal, at the mean force's indentation, for the
@@ -350,7 +366,7 @@ class Template:
         depth = self._sweep_depth(tt)
         cols_p, cols_z = [], []
         for sk, dk in zip(s, depth, strict=True):
-            sweep = A * math.sin(2.0 * math.pi * sk)
+            sweep = A * float(_sweep_phase(sk))
             x, y = p0[0] + sweep * axis[0], p0[1] + sweep * axis[1]
             gx, gy = self.scene.surface_gradient(x, y)
             normal = ca.vertcat(-gx, -gy, 1.0)
@@ -382,22 +398,26 @@ class Template:
         axis = np.asarray(self.scene.body_axis, dtype=float)
         if self.kind.motion != "sweep":
             return np.full_like(tt, p0[0]), np.full_like(tt, p0[1])
-        sweep = self.amplitude * np.sin(2.0 * math.pi * tt / self.period)
+        sweep = self.amplitude * _sweep_phase(tt / self.period)
         return p0[0] + sweep * axis[0], p0[1] + sweep * axis[1]
 
-    def _band_limited(self, tt: np.ndarray, depth_of: Any,
-                      floor: float | None = 0.0) -> np.ndarray:  # fmt: skip
+    def _band_limited(self, tt: np.ndarray, depth_of: Any, floor: float | None = 0.0,
+                      taper: bool = False) -> np.ndarray:  # fmt: skip
         """Nominal indentation [m] for f_d at times ``tt``, keeping only the first
         ``motion.harmonics`` harmonics of the cycle: the static inverse of the tissue law
         has an infinite slope at zero force, and a force step would ask the arm for an
         infinite jerk; the admittance loop corrects the rest of the force error. At least
-        ``floor`` [m] (None: a frame depth that may be above the skin)."""
+        ``floor`` [m] (None: a frame depth that may be above the skin); ``taper``: the
+        harmonics weighted by Lanczos' sigma factors, against Gibbs ringing."""
         if self._depth_series is None:
             grid = np.arange(_GRID) / _GRID * self.period
             x, y = self._stroke_xy(grid)
             f = self.force(grid + self.problem.timing.phase * self.period)  # clock time
             d = depth_of(x, y, f)
-            self._depth_series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
+            series = np.fft.rfft(d)[: self.harmonics + 1] / _GRID
+            if taper:
+                series = series * np.sinc(np.arange(series.size) / series.size)
+            self._depth_series = series
         depth = _fourier(self._depth_series, self.period, tt)
         return depth if floor is None else np.maximum(depth, floor)
 
@@ -416,6 +436,12 @@ class Template:
     def describe(self) -> dict[str, float]:
         """The request this template encodes (for errors and plan metadata)."""
         return {"frequency": 1.0 / self.period, "period": self.period, "amplitude": self.amplitude}
+
+
+def _sweep_phase(s: Any) -> Any:
+    """The push's position along its stroke at cycle fraction ``s``, in half strokes: -1
+    (the near end, where a cycle starts and the palm lands) to +1 (the far end) and back."""
+    return -np.cos(2.0 * math.pi * np.asarray(s, dtype=float))
 
 
 #: The template's geometry by :attr:`Technique.motion <massage_opt.techniques.Technique.motion>`:

@@ -44,6 +44,9 @@ class Technique:
         alternate: On a two-arm station the hands take turns, half a cycle apart (the
             beat: two fists strike alternately); the technique's frequency is then the
             combined rate, each arm's cycle twice as long.
+        lift_force: Under this desired force [N] the plan lifts the tool off the skin
+            (the push at its stroke's near end), so no contact is expected there; 0: the
+            tool is expected on the body wherever f_d > 0.
     """
 
     name: str
@@ -54,6 +57,7 @@ class Technique:
     vibration: bool = False
     learn: bool = False
     alternate: bool = False
+    lift_force: float = 0.0
     variants: Mapping[str, type[ForceProfile]] = field(
         default_factory=lambda: MappingProxyType({})
     )
@@ -84,7 +88,7 @@ TECHNIQUE_REGISTRY: dict[str, Technique] = {
                   alternate=True),
         Technique("press", PressPlateauProfile, "normal",
                   variants=MappingProxyType({"paper-eq5": PressProfile})),
-        Technique("push", PushProfile, "sweep", stroke=True, learn=True),
+        Technique("push", PushProfile, "sweep", stroke=True, learn=True, lift_force=5.0),
         Technique("vibrate", VibrateProfile, "hold", vibration=True),
     )
 }
