@@ -29,7 +29,7 @@ at the shipped 100 knots, i.e. about 9 Hz), and in the run the palm never lifted
 plate's min was 13 N) while f_d "met" the min with one 8 ms sample at full stroke speed.
 The ramps are now at least :attr:`PushProfile.MIN_RAMP` (a lift-off and landing the plan
 can follow within the near-body speed limit), the fit leaves the max out, and the other
-six cells are met (the std at 0.77 of its tolerance: longer ramps spend more time between
+six cells are met (the std at 0.75 of its tolerance: longer ramps spend more time between
 the stroke force and 0).
 """
 
