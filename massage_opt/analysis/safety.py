@@ -52,9 +52,11 @@ class SafetyMargin:
     def __str__(self) -> str:
         event = self.first_event
         first = f"{event['cause']} at {event['t']:.3f} s" if event else "no safety event"
+        # the least margin need not be at the peak: the tool may be over a region with a
+        # lower limit then, so the sentence names that region's limit as its own
         return (f"peak true force {self.peak_true_force:.1f} N at {self.peak_time:.2f} s; "
-                f"margin {self.margin:.1f} N to the {self.limit:.0f} N limit ({self.region}); "
-                f"{first}")  # fmt: skip
+                f"least margin {self.margin:.1f} N, under the {self.region} limit of "
+                f"{self.limit:.0f} N; {first}")  # fmt: skip
 
 
 def safety_margin(
