@@ -86,7 +86,8 @@ def safety_margin(
     strictest = min(limits.regions, key=lambda r: limits.force_limit(r, tool))
     force = np.nan_to_num(np.asarray(log.true_force, dtype=float), nan=np.inf)
     rows = np.flatnonzero(after)
-    regions = [_region(scene, log.tool_pose[k, 0], log.tool_pose[k, 1], strictest) for k in rows]
+    # a tool over no region (lifted away, or off the body) is judged by the strictest limit
+    regions = scene.region_names(log.tool_pose[rows, 0], log.tool_pose[rows, 1], strictest)
     limit_of = {r: limits.force_limit(r, tool) for r in set(regions)}
     margins = np.array([limit_of[r] for r in regions]) - force[rows]
     worst = int(np.argmin(margins))
@@ -114,13 +115,6 @@ def periods_to_stop(log: Any, fault_at: float) -> int | None:
     if first is None:
         return None
     return int(round((float(first["t"]) - float(fault_at)) / float(log.period)))
-
-
-def _region(scene: Scene, x: float, y: float, strictest: str) -> str:
-    try:
-        return scene.region_at(x, y).name
-    except InvalidInput:  # the tool is over no region (lifted away, or off the body)
-        return strictest
 
 
 __all__ = ["SafetyMargin", "periods_to_stop", "safety_margin"]

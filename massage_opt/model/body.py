@@ -317,6 +317,20 @@ class Scene:
         spans = ", ".join(f"{r.name}: x {r.x_range}, y {r.y_range}" for r in self.regions.values())
         raise InvalidInput("(x, y)", (float(x), float(y)), f"a point in a region ({spans})")
 
+    def region_names(self, x: Any, y: Any, default: str = "") -> np.ndarray:
+        """The name of the region that contains each world point (x, y) [m] (arrays of one
+        shape), ``default`` where none does; the first region that contains a point wins,
+        as in :meth:`region_at`."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        names = np.full(x.shape, default, dtype=object)
+        left = np.ones(x.shape, dtype=bool)
+        for region in self.regions.values():
+            (x0, x1), (y0, y1) = region.x_range, region.y_range
+            inside = left & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            names[inside] = region.name
+            left &= ~inside
+        return names
+
     def region(self, name: str) -> Region:
         """Region by name; :class:`UnknownName` if absent."""
         try:

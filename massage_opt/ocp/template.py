@@ -385,8 +385,7 @@ class Template:
         if tissue is not None:
             laws = {"": (tissue, np.ones(x.shape, dtype=bool))}
         else:
-            points = zip(x.ravel(), y.ravel(), strict=True)
-            names = np.array([self._region_at(a, b).name for a, b in points]).reshape(x.shape)
+            names = self.scene.region_names(x, y, self.region.name)
             laws = {r: (self.scene.region(r).tissue, names == r) for r in set(names.ravel())}
         out = np.empty(x.shape)
         for law, mask in laws.values():

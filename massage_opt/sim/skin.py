@@ -388,18 +388,10 @@ class SkinSurface(TissueModel):
         """(share, region name, tissue) of each region under the loaded probes at ``pts``
         (a region's share: its probes'; a probe off every region meets the deepest's)."""
         loaded = share > 0.0
-        x, y, w = pts[loaded, 0], pts[loaded, 1], share[loaded]
-        left = np.ones(w.size, dtype=bool)
-        laws = []
-        for region in self.scene.regions.values():  # first match wins, as Scene.region_at
-            (x0, x1), (y0, y1) = region.x_range, region.y_range
-            inside = left & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-            if inside.any():
-                laws.append((float(w[inside].sum()), region.name, region.tissue))
-                left &= ~inside
-        if left.any():
-            laws.append((float(w[left].sum()), deepest.name, deepest.tissue))
-        return laws
+        names = self.scene.region_names(pts[loaded, 0], pts[loaded, 1], deepest.name)
+        w = share[loaded]
+        return [(float(w[names == r].sum()), r, region.tissue)
+                for r, region in self.scene.regions.items() if (names == r).any()]  # fmt: skip
 
     def _apply(self, i: int, hand: HandProbes, contact: _Contact) -> tuple[float, float]:
         """The law at the contact's deepest probe, where the hand is now, applied to each
