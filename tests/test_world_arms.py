@@ -129,6 +129,23 @@ def test_single_arm_world_is_the_first_arm(robot):
         )
 
 
+def test_the_tare_zeroes_the_wrist_to_within_its_noise(robot):
+    """Out of contact and at rest after :meth:`World.tare`, 2 s of wrist readings average
+    to within 0.04 N of zero on every axis, for 8 noise seeds: the bias is the mean of
+    TARE_AVERAGE (0.5 s, 50 samples of 0.1 N noise: 0.014 N per axis; measured at most
+    0.028 N). Over 0.1 s (0.032 N per axis) 4 of the 8 seeds leave an axis 0.044-0.052 N
+    off, and a press then pressed that much less than it read."""
+    worst = []
+    for seed in range(1, 9):
+        with World(robot, default_scene(robot), seed=seed) as world:
+            world.command(robot.q_home)
+            world.tare()
+            periods = int(round(2.0 / world.control_period))
+            readings = [world.step().wrist.force for _ in range(periods)]
+        worst.append(np.abs(np.mean(readings, axis=0)).max())
+    assert max(worst) < 0.04, worst
+
+
 def test_arm_entries_are_checked(robot, scene):
     with pytest.raises(InvalidInput):  # two arms of one name
         World(robot, scene, more_arms=[("arm", robot, RIGHT_BASE, None)])

@@ -63,6 +63,11 @@ VIBRATION_FREQUENCY = 7.49  # [Hz] expert Table I
 HAND_FORCE = 200.0  # [N] hand joint servos (the vibration head's drive)
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
 PEDESTAL_RADIUS = 0.08  # [m] drawn under each arm's base in the GUI
+#: The wrist sensor's bias is the mean of this long of readings [s] (50 samples at 100 Hz):
+#: the zero's error is the noise over the square root of the samples, per axis. Over 0.1 s
+#: (10 samples of 0.1 N noise, 0.03 N) the shipped press's zero was 0.073 N off along the
+#: normal, and the loop pressed that much less than it read.
+TARE_AVERAGE = 0.5
 #: The tissue models :class:`World` offers: a grid of PyBullet skin patches the hands
 #: collide with (:class:`~massage_opt.sim.tissue.TissueLayer`), or the scene's analytic
 #: skin pressed by each hand's probes (:class:`~massage_opt.sim.skin.SkinSurface`).
@@ -739,7 +744,7 @@ class World:
         )
         return self.last
 
-    def tare(self, settle: float = 0.2, average: float = 0.1) -> None:
+    def tare(self, settle: float = 0.2, average: float = TARE_AVERAGE) -> None:
         """Hold the current commands for ``settle`` [s], then take every wrist sensor's bias
         over ``average`` [s] (out of contact, as before a real session)."""
         for _ in range(int(round(settle / self.control_period))):
