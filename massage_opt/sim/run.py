@@ -49,7 +49,7 @@ from massage_opt.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
-STROKE_PATCH = 0.03  # [m] tissue grid under a stroke (push)
+STROKE_PATCH = 0.025  # [m] tissue grid under a stroke (push)
 STATIC_PATCH = 0.04  # [m] under a tool that stays on its target
 _TISSUE_MARGIN = 0.07  # [m] the hand's half size and room for a shifted patient
 
@@ -121,7 +121,7 @@ def simulate(
         seed: Seed of the sensor noise.
         vibration_amplitude: Stroke of the vibration head [m] (<= 2 mm); None: it follows
             the desired force's envelope (:class:`~massage_opt.control.MassageController`).
-        patch_size: Tissue grid spacing [m] (default: 3 cm for strokes, 4 cm otherwise).
+        patch_size: Tissue grid spacing [m] (default: 2.5 cm for strokes, 4 cm otherwise).
         learn: Cycle-to-cycle learned feed-forward (default on for push).
         correction: The beat's strike correction, ``"depth"`` or ``"paper-eq4"``
             (:data:`massage_opt.control.correction.CORRECTIONS`) or a
@@ -182,8 +182,10 @@ def problem_faults(session: Trajectory) -> list[Fault]:
 
 
 def _patch(bounds: Any, patch_size: float | None) -> float:
-    # A stroke slides over the patch grid: a fine grid keeps the caps' bumps small. A tool
-    # that stays in place only needs the grid to carry it: coarser is faster.
+    # A stroke slides over the patch grid: the caps' bumps, pitch^2 / (8 cap_radius), make
+    # its force ripple (the push at 3 cm: 2.35 N RMS after each landing's first second, at
+    # 2.5 cm 1.91 N; about 128 patches crash PyBullet). A tool that stays in place only
+    # needs the grid to carry it: coarser is faster.
     spans = max(bounds[0][1] - bounds[0][0], bounds[1][1] - bounds[1][0]) - 2 * _TISSUE_MARGIN
     return patch_size or (STROKE_PATCH if spans > 0.05 else STATIC_PATCH)
 
