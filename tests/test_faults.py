@@ -636,3 +636,6 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert nominal.meta["controller"]["stiffness_ratio"] == 1.0
     print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
     assert tracking(stiff) < 3.0 * tracking(nominal), (tracking(nominal), tracking(stiff))
+    # The loop resumes once the landing is over, not only at 0.9 f_d: this cycle's landing
+    # rises slowly, and held until 0.9 f_d the push tracked at 4.1 N (now 3.2 N)
+    assert tracking(nominal) < 3.7, tracking(nominal)

@@ -99,6 +99,13 @@ CONTACT_FORCE = 3.0
 #: (the force loop resumes then; from the first touch, 3 N, the push on the skin tracked
 #: at 2.6 N RMS, from 0.9 f_d at 1.9 N).
 LANDED_FRACTION = 0.9
+#: ... or once it has touched (the wrist above the lift-off force) this long [s], or its
+#: force has fallen LANDING_DROP [N] below the landing's peak: the landing is over. On a
+#: stiffer patient a landing can stop short of 0.9 f_d, and the loop, still holding, left
+#: the shipped push on x2 tissue 12 N under f_d for most of a stroke (plate RMS 8.7 N over
+#: 16 s, now 6.9 N); the suite's nominal push landed slowly and tracks at 3.2 N (4.1 N).
+LANDING_TIME = 0.1
+LANDING_DROP = 1.0
 #: Planned clearance under which a measured force is taken as contact [m].
 NEAR_SKIN = 0.01
 #: The re-tare averages the wrist readings over this long before the tool comes within
@@ -256,6 +263,8 @@ class MassageController:
         self._vibration = bool(kind and kind.vibration)
         self._lift_force = kind.lift_force if kind else 0.0
         self._airborne = False  # lifted off by the plan, not landed again yet
+        self._touched_at: float | None = None  # when the airborne tool touched again [s]
+        self._landing_peak = 0.0  # the largest reading since then [N]
         # a turn pivots at the flange: where the arm's own end effector turns
         self._ik = OffsetIK(robot, self.tool, pivot=robot.flange_frame)
         self._on_body = ToolOnBody(robot, self.tool, scene)
@@ -409,12 +418,12 @@ class MassageController:
         self._touching = self._touching or self._touch_count >= 3
         active = f_ctrl > 0.0 and (f_d > 0.0 or self._touching)
         # from where the plan lifts the tool off (the push's stroke end) until it has landed
-        # again the force loop holds its correction: the force it misses there is the
-        # plan's, and winding it up in the air made the next landing twice f_d on a stiffer
-        # patient and lost contact after it
+        # again (:meth:`_landed`) the force loop holds its correction: the
+        # force it misses there is the plan's, and winding it up in the air made the next
+        # landing twice f_d on a stiffer patient and lost contact after it
         if phase == "technique" and f_d < self._lift_force:
-            self._airborne = True
-        elif self._airborne and f_e >= LANDED_FRACTION * f_d:
+            self._airborne, self._touched_at, self._landing_peak = True, None, 0.0
+        elif self._airborne and self._landed(t, f_e, f_d):
             self._airborne = False
         lifting = self._airborne
         ctrl, hold = self.admittance, self._hold
@@ -748,6 +757,19 @@ class MassageController:
         if r is None or r == 1.0 or f_d <= 0.0:
             return 0.0
         return (1.0 / r - 1.0) * (self._depth_of(f_d, region) - self._dwell_depth)
+
+    def _landed(self, t: float, f_e: float, f_d: float) -> bool:
+        """Whether the tool the plan lifted off has landed at ``t`` [s]: the wrist reads
+        LANDED_FRACTION of f_d [N], or the landing is over (LANDING_TIME since the touch,
+        or the force LANDING_DROP under the landing's peak)."""
+        if f_e >= LANDED_FRACTION * f_d:
+            return True
+        if self._touched_at is None:
+            if f_e < self._lift_force:
+                return False
+            self._touched_at = t
+        self._landing_peak = max(self._landing_peak, f_e)
+        return t - self._touched_at >= LANDING_TIME or f_e < self._landing_peak - LANDING_DROP
 
     def _retare(self, k: int, obs: Observation) -> float | None:
         """Collect the standoff's readings; at its end take their mean as the sensor's new
