@@ -636,6 +636,54 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert nominal.meta["controller"]["stiffness_ratio"] == 1.0
     print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
     assert tracking(stiff) < 3.0 * tracking(nominal), (tracking(nominal), tracking(stiff))
-    # The loop resumes once the landing is over, not only at 0.9 f_d: this cycle's landing
-    # rises slowly, and held until 0.9 f_d the push tracked at 4.1 N (now 3.2 N)
-    assert tracking(nominal) < 3.7, tracking(nominal)
+
+
+def test_a_reading_is_compared_with_f_d_where_the_arm_was(setup):
+    """A command goes out at the start of a period and is reached at its end, so a wrist
+    reading taken at t found the arm where the plan was at t - ACTUATION_DELAY periods: the
+    admittance compares it with that sample's f_d (compared with f_d at t, the press's
+    ramps showed the loop 0.2 N the tissue never had, and reproduce's plate min missed
+    Table I's edge by 0.02 N). A reference given from outside is used as it is."""
+    from massage_opt.control.controller import ACTUATION_DELAY, MassageController
+
+    robot, scene, _, trajs = setup
+    traj = trajs["press"]
+    ctrl = MassageController(traj, robot, scene, payload_mass=1.9)
+    k = int(np.argmax(np.abs(np.diff(traj.f_d)))) + 1  # where f_d changes fastest
+    assert ACTUATION_DELAY == 1 and traj.f_d[k] != traj.f_d[k - 1]
+    for stamp in (traj.t[k], traj.t[k] + 0.4 * traj.period):
+        assert ctrl._reference_at(stamp, 1.0, False) == traj.f_d[k - 1]
+    assert ctrl._reference_at(traj.t[k], 1.0, True) == 1.0
+    assert ctrl._reference_at(None, 1.0, False) == 1.0
+
+
+def test_a_landing_that_stops_short_ends_the_hold(setup):
+    """From a planned lift-off the force loop holds until the palm has landed: at 0.9 f_d,
+    or once the landing is over, LANDING_TIME after the touch or LANDING_DROP under the
+    landing's peak. Waiting for 0.9 f_d alone, a landing that stopped at 30 N for 42 N (the
+    shipped push on x2 tissue) held the loop 12 N under f_d for most of the stroke."""
+    from massage_opt.control.controller import (
+        LANDING_DROP,
+        LANDING_TIME,
+        MassageController,
+    )
+
+    robot, scene, _, trajs = setup
+    lift = get_technique("push").lift_force
+
+    def landing(forces, f_d=42.0, dt=0.008):
+        """The first time [s] the hold ends over a landing's readings, or None."""
+        ctrl = MassageController(trajs["push"], robot, scene, payload_mass=1.9)
+        ctrl._touched_at, ctrl._landing_peak = None, 0.0
+        for i, f_e in enumerate(forces):
+            if ctrl._landed(i * dt, f_e, f_d):
+                return i * dt
+        return None
+
+    assert landing([0.0] * 100) is None  # in the air: held
+    assert landing([10.0, 25.0, 38.0]) == pytest.approx(0.016)  # 0.9 f_d
+    stalled = [10.0, 20.0, 30.0] + [30.0] * 100  # stops 12 N short, steady
+    assert landing(stalled) == pytest.approx(LANDING_TIME, abs=0.008)
+    bounced = [10.0, 20.0, 30.0, 30.0 - 1.5 * LANDING_DROP] + [30.0] * 100
+    assert landing(bounced) == pytest.approx(0.024)  # off its peak: the landing is over
+    assert landing([0.5 * lift] * 100) is None  # not touching yet

@@ -93,6 +93,13 @@ WINDUP = 1e-3
 CATCH_UP = 0.05
 #: How far ahead the correction's room looks at the plan's use of the joints [s]
 LOOKAHEAD = 0.3
+#: Control periods from a command to the arm's being there: a command goes out at the start
+#: of a period and is reached at its end (servo_j; the simulated servo interpolates to it),
+#: so a sample taken during the period finds the arm where the plan was one period
+#: earlier. Compared with the f_d of its own time, the press's 28 N/s ramps showed the loop
+#: 0.2 N of error the tissue never had (plate RMS 0.143 N over 16 s, now 0.105 N). Measure
+#: it on a real arm: more periods of delay there need a larger value.
+ACTUATION_DELAY = 1
 #: Measured force that counts as touching [N] (above the noise and the payload's inertia).
 CONTACT_FORCE = 3.0
 #: After a planned lift-off the tool has landed once the wrist reads this share of f_d
@@ -102,8 +109,8 @@ LANDED_FRACTION = 0.9
 #: ... or once it has touched (the wrist above the lift-off force) this long [s], or its
 #: force has fallen LANDING_DROP [N] below the landing's peak: the landing is over. On a
 #: stiffer patient a landing can stop short of 0.9 f_d, and the loop, still holding, left
-#: the shipped push on x2 tissue 12 N under f_d for most of a stroke (plate RMS 8.7 N over
-#: 16 s, now 6.9 N); the suite's nominal push landed slowly and tracks at 3.2 N (4.1 N).
+#: the push on x2 tissue 12 N under f_d for most of a stroke (the suite's cycle on x2:
+#: plate RMS 9.8 N, now 8.9 N).
 LANDING_TIME = 0.1
 LANDING_DROP = 1.0
 #: Planned clearance under which a measured force is taken as contact [m].
@@ -365,14 +372,17 @@ class MassageController:
 
     def _reference_at(self, stamp: float | None, f_ctrl: float, given: bool) -> float:
         """The desired force [N] the reading taken at ``stamp`` [s] is compared with: the
-        session's f_d at the sample's own time. The FT 300-S streams at 100 Hz, so a reading
-        is up to 10 ms old; against the f_d of now, a force that rises at 400 N/s would show
-        4 N of error the tissue never had, and the loop would chase it. A reference given
-        from outside (``f_d`` of :meth:`step`) or the approach's is used as it is."""
+        session's f_d where the plan was when the arm was where the sample found it,
+        ACTUATION_DELAY periods before the sample's own time. The FT 300-S streams at 100
+        Hz, so a reading is up to 10 ms old; against the f_d of now, a force that rises at
+        400 N/s would show 4 N of error the tissue never had, and the loop would chase it.
+        A reference given from outside (``f_d`` of :meth:`step`) or the approach's is used
+        as it is."""
         if given or stamp is None or not math.isfinite(stamp):
             return f_ctrl
         traj = self.session
-        ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
+        ks = int(round(stamp / self.period)) - ACTUATION_DELAY
+        ks = min(max(ks, 0), traj.n_samples - 1)
         then = float(traj.f_d[ks])
         return then if then > 0.0 else f_ctrl
 
