@@ -428,9 +428,9 @@ class MassageController:
         self._touching = self._touching or self._touch_count >= 3
         active = f_ctrl > 0.0 and (f_d > 0.0 or self._touching)
         # from where the plan lifts the tool off (the push's stroke end) until it has landed
-        # again (:meth:`_landed`) the force loop holds its correction: the
-        # force it misses there is the plan's, and winding it up in the air made the next
-        # landing twice f_d on a stiffer patient and lost contact after it
+        # again (:meth:`_landed`) the force loop holds its correction: the force it misses
+        # there is the plan's, and winding it up in the air made the next landing twice f_d
+        # on a stiffer patient and lost contact after it
         if phase == "technique" and f_d < self._lift_force:
             self._airborne, self._touched_at, self._landing_peak = True, None, 0.0
         elif self._airborne and self._landed(t, f_e, f_d):
