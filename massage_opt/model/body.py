@@ -151,9 +151,11 @@ class Region:
     max_force: float
     max_pressure: float
 
-    def contains(self, x: float, y: float) -> bool:
-        """Whether the world point (x, y) [m] lies in this region (bounds included)."""
-        return self.x_range[0] <= x <= self.x_range[1] and self.y_range[0] <= y <= self.y_range[1]
+    def contains(self, x: Any, y: Any) -> Any:
+        """Whether the world point (x, y) [m] lies in this region (bounds included); for
+        arrays of points, elementwise."""
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        return (x0 <= x) & (x <= x1) & (y0 <= y) & (y <= y1)
 
 
 @dataclass(frozen=True)
@@ -325,8 +327,7 @@ class Scene:
         names = np.full(x.shape, default, dtype=object)
         left = np.ones(x.shape, dtype=bool)
         for region in self.regions.values():
-            (x0, x1), (y0, y1) = region.x_range, region.y_range
-            inside = left & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            inside = left & region.contains(x, y)
             names[inside] = region.name
             left &= ~inside
         return names

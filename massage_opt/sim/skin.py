@@ -355,10 +355,10 @@ class SkinSurface(TissueModel):
         deepest = int(np.argmax(depths))
         if depths[deepest] <= -_NEAR:  # nothing within reach of the skin before the next
             return None
-        try:
-            region = scene.region_at(float(pts[deepest, 0]), float(pts[deepest, 1]))
-        except Exception:  # off the body: no tissue there
+        names = scene.region_names(pts[:, 0], pts[:, 1])  # first match, as region_at
+        if not names[deepest]:  # off the body: no tissue there
             return None
+        region = scene.regions[names[deepest]]
         exponent = region.tissue.exponent
         share = np.maximum(depths, 0.0) ** exponent
         if share.sum() <= 0.0:  # not in yet: the whole force at the deepest probe
@@ -378,17 +378,18 @@ class SkinSurface(TissueModel):
         rows = [first] + [r for _, r, _, _ in points if r != first]
         contact = _Contact(first, tuple(local[deepest].tolist()), float(radii[deepest]), points,
                            tuple(normal.tolist()), region.name, region.tissue,
-                           self._laws(pts, share, region), rows,
+                           self._laws(names, share, region), rows,
                            [int(links[r]) for r in rows])  # fmt: skip
         self._contact[i] = contact
         return contact
 
-    def _laws(self, pts: np.ndarray, share: np.ndarray,
+    def _laws(self, names: np.ndarray, share: np.ndarray,
               deepest: Region) -> list[tuple[float, str, Tissue]]:  # fmt: skip
-        """(share, region name, tissue) of each region under the loaded probes at ``pts``
-        (a region's share: its probes'; a probe off every region meets the deepest's)."""
+        """(share, region name, tissue) of each region under the loaded probes, whose
+        regions are ``names`` ("" off every region) (a region's share: its probes'; a probe
+        off every region meets the deepest's)."""
         loaded = share > 0.0
-        names = self.scene.region_names(pts[loaded, 0], pts[loaded, 1], deepest.name)
+        names = np.where(names[loaded] == "", deepest.name, names[loaded])
         w = share[loaded]
         return [(float(w[names == r].sum()), r, region.tissue)
                 for r, region in self.scene.regions.items() if (names == r).any()]  # fmt: skip
