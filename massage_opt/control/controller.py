@@ -121,6 +121,16 @@ TARE_TIME = 0.2
 #: The patient's tissue is estimated from the contact dwell when the tool's depth moved at
 #: least this much [m] (a least-squares slope of force on depth needs a spread).
 ESTIMATE_SPREAD = 5e-4
+#: A press probes its patient in the contact dwell: between the shares PROBE_DOWN of the
+#: dwell it eases its force down to DWELL_PROBE of the plan's, holds it, and eases back up
+#: to the plan's between PROBE_UP (raised cosines). The step moves the tool's depth on any
+#: patient, so the tissue fit has its spread: holding the plan's one force, the shipped
+#: 200-knot press on x2 tissue settled within 0.5 mm and had no fit (plate RMS 4.1 N over
+#: 12 s; with the probe 0.33 N, fit 1.57). The probe starts from the plan's force, not
+#: below it: started low, the 30-knot press on x3 landed at 48 N and lifted off in the
+#: rebound. The last third of the dwell settles the plan's force before the technique.
+DWELL_PROBE = 0.75
+PROBE_DOWN, PROBE_UP = (0.2, 0.3), (0.5, 0.65)  # shares of the dwell [-]
 #: The estimated stiffness ratio to the body model's is kept within these [-].
 ESTIMATE_RANGE = (0.2, 5.0)
 #: A fitted ratio within this factor of 1 is the fit's own error, not another patient, and
@@ -288,12 +298,13 @@ class MassageController:
         # Ruckig filter would lag (a time-optimal move to each next state is not the plan).
         # So the filter smooths the controller's correction only, within the headroom the
         # plan leaves: plan + correction then stays within the joint limits.
-        # In the technique a tool that stays on its spot (press, vibrate) gets the room
-        # the plan leaves at each sample. Elsewhere, and for a stroke or a strike, the
-        # least room of the session. Given more, the push's correction followed its
-        # profile's lift-off dips and rang (22 N bursts on x0.3 tissue, against 6 N); and
-        # the dwell's tissue fit reads the landing's transient: landed with the full room
-        # the shipped press on x2 settled within 0.3 mm, too little spread to fit.
+        # A tool that stays on its spot (press, vibrate) gets the room the plan leaves at
+        # each sample from its touch on; a stroke or a strike, and any tool before it
+        # touches, the least room of the session. Given more, the push's correction
+        # followed its profile's lift-off dips and rang (22 N bursts on x0.3 tissue,
+        # against 6 N). Held to the least room (10 % of joint 2's jerk) through the landing
+        # and the dwell, the press's filter lagged the admittance by about 0.1 s, and on x3
+        # tissue the shipped press overshot outward and lifted off at 1.75 s.
         self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
         self._room = correction_room(robot.limits, session)
         self.correction_limits = self._room.whole()
@@ -344,6 +355,10 @@ class MassageController:
         # the fit itself: f^(1/n) = slope * depth + intercept (depth [m], f [N])
         self._law: tuple[float, float, float] | None = None
         self._dwell_force = 0.0
+        self._depth_prev: tuple[float, float] | None = None  # last period's (t [s], depth [m])
+        # the share of f_d asked for at each sample (the press's dwell probe)
+        self._gain = (_dwell_probe(session.phase) if self._on_the_spot and not self._vibration
+                      else np.ones(session.n_samples))  # fmt: skip
         self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
         self._x_c = 0.0
         self._realized = 0.0  # the offset the filtered correction realizes [m]
@@ -383,7 +398,7 @@ class MassageController:
         traj = self.session
         ks = int(round(stamp / self.period)) - ACTUATION_DELAY
         ks = min(max(ks, 0), traj.n_samples - 1)
-        then = float(traj.f_d[ks])
+        then = float(traj.f_d[ks] * self._gain[ks])
         return then if then > 0.0 else f_ctrl
 
     # ---------------------------------------------------------------------------- a period
@@ -417,6 +432,7 @@ class MassageController:
             # The approach ends in contact: once the tool touches, hold the force the
             # technique starts with instead of pressing on blindly along the plan.
             f_ctrl = float(traj.f_d[self._first_contact])
+        f_ctrl *= float(self._gain[k])
         planned = self._on_body.contact(q_ref)
         normal = planned.normal
         self._normal = normal
@@ -464,7 +480,16 @@ class MassageController:
         measured = (self._on_body.contact(obs.q) if obs.q is not None
                     and (fitting or self.watchdog is not None) else None)  # fmt: skip
         if fitting and measured is not None:
-            self._dwell_fit[float(obs.wrist_stamp)] = (_depth(measured), f_e)
+            # the reading is up to a sensor period older than the joints: its depth is the
+            # one at its own stamp, between last period's and this one's
+            stamp, depth = float(obs.wrist_stamp), _depth(measured)
+            at = depth
+            if self._depth_prev is not None and t > self._depth_prev[0]:
+                t_prev, d_prev = self._depth_prev
+                share = float(np.clip((stamp - t_prev) / (t - t_prev), 0.0, 1.0))
+                at = d_prev + share * (depth - d_prev)
+            self._depth_prev = (t, depth)
+            self._dwell_fit[stamp] = (at, f_e)
             self._dwell_force = f_d
         elif phase == "technique" and self._dwell_fit and self.stiffness_ratio is None:
             self._schedule(t)
@@ -608,7 +633,7 @@ class MassageController:
         [rad] about the stroke's x axis): position, velocity and acceleration of the
         command. The part ``base`` [m] of the offset goes into the reference as it is; the
         rest goes through the filter, within the room the plan leaves at sample ``k``."""
-        if self._on_the_spot and k != self._room_k and k >= self._tech_start:
+        if self._on_the_spot and k != self._room_k and (k >= self._tech_start or self._touching):
             self._room_k = k
             self._filter.set_limits(self._room.at(k))
         inward = self._R_base.T @ (-normal)
@@ -821,6 +846,23 @@ class MassageController:
                                  "lever": self.beat.stroke.lever,
                                  "cycle": self.beat.stroke.cycle}  # fmt: skip
         return out
+
+
+def _dwell_probe(phase: np.ndarray) -> np.ndarray:
+    """The share of the plan's force [-] a press asks for at each sample: 1, then down to
+    DWELL_PROBE and back to 1 within the contact dwell (raised cosines between the shares
+    of the dwell PROBE_DOWN and PROBE_UP)."""
+    gain = np.ones(phase.size)
+    dwell = np.flatnonzero(phase == "contact")
+    if not dwell.size:
+        return gain
+    (a, b), (c, d) = ((dwell[0] + int(s * dwell.size) for s in pair) for pair in (PROBE_DOWN, PROBE_UP))
+    down = 0.5 + 0.5 * np.cos(np.pi * (np.arange(a, b) - a) / max(b - a, 1))
+    up = 0.5 - 0.5 * np.cos(np.pi * (np.arange(c, d) - c) / max(d - c, 1))
+    gain[a:b] = DWELL_PROBE + (1.0 - DWELL_PROBE) * down
+    gain[b:c] = DWELL_PROBE
+    gain[c:d] = DWELL_PROBE + (1.0 - DWELL_PROBE) * up
+    return gain
 
 
 def _depth(contact: ToolContact) -> float:
