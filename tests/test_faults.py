@@ -522,7 +522,7 @@ def shipped_press(shipped_prepared):
     return shipped_prepared.session
 
 
-@pytest.mark.parametrize(("factor", "max_rms"), [(0.5, 4.0), (2.0, 1.5)])
+@pytest.mark.parametrize(("factor", "max_rms"), [(0.5, 4.0), (2.0, 1.5), (3.0, 1.5)])
 def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, shipped_press,
                                                                  factor, max_rms):
     """The shipped 200-knot press rises to its peak at 213 N/s and leaves its correction
@@ -537,9 +537,13 @@ def test_the_shipped_press_stays_on_its_force_on_another_patient(robot, scene, s
       landing's forces (1.35 where the law gives 1.59), inside the deadband; the
       unscaled plan's rise and fall then lifted the palm off (``contact_lost`` 0.6 s into
       the technique). The fit in the body model's law reads within 10 %.
+    - x3: held to the session's least room through the landing and the dwell, the
+      correction filter lagged the admittance, the palm overshot outward and lifted off
+      (``contact_lost`` at 1.78 s, in the dwell). It now gets the plan's room from the
+      touch on; the dwell's force probe keeps the x2 fit's depth spread.
 
-    Measured over the rise and 2 s of the peak: x0.5 3.0 N RMS, x2 0.58 N (5.3 N before
-    the feed-forward went into the reference on a stiffer patient)."""
+    Measured over the rise and 2 s of the peak: x0.5 2.41 N RMS, x2 0.65 N, x3 0.68 N
+    (x2: 5.3 N before the feed-forward went into the reference on a stiffer patient)."""
     session = shipped_press
     start = float(session.t[np.flatnonzero(session.phase == "technique")[0]])
     log = simulate_mod.simulate(session, robot, scene, watchdog=True, tissue="surface",

@@ -856,13 +856,17 @@ def _dwell_probe(phase: np.ndarray) -> np.ndarray:
     dwell = np.flatnonzero(phase == "contact")
     if not dwell.size:
         return gain
-    (a, b), (c, d) = ((dwell[0] + int(s * dwell.size) for s in pair) for pair in (PROBE_DOWN, PROBE_UP))
-    down = 0.5 + 0.5 * np.cos(np.pi * (np.arange(a, b) - a) / max(b - a, 1))
-    up = 0.5 - 0.5 * np.cos(np.pi * (np.arange(c, d) - c) / max(d - c, 1))
-    gain[a:b] = DWELL_PROBE + (1.0 - DWELL_PROBE) * down
+    a, b, c, d = (dwell[0] + int(share * dwell.size) for share in (*PROBE_DOWN, *PROBE_UP))
+    step = 1.0 - DWELL_PROBE
+    gain[a:b] -= step * _rise(b - a)
     gain[b:c] = DWELL_PROBE
-    gain[c:d] = DWELL_PROBE + (1.0 - DWELL_PROBE) * up
+    gain[c:d] = DWELL_PROBE + step * _rise(d - c)
     return gain
+
+
+def _rise(n: int) -> np.ndarray:
+    """n samples of a raised cosine from 0 towards 1 [-]."""
+    return 0.5 - 0.5 * np.cos(np.pi * np.arange(n) / max(n, 1))
 
 
 def _depth(contact: ToolContact) -> float:
