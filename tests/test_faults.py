@@ -510,6 +510,23 @@ def test_the_press_tracks_patients_it_was_not_tuned_for(setup, clean_press):
     assert out[0.3] < 2.5 * nominal and out[3.0] < 3.0 * nominal, (nominal, out)
 
 
+@pytest.mark.parametrize("at", [PRESS_FAULT_AT, 2.5, PRESS_TECHNIQUE_AT])
+def test_a_patient_that_softens_five_fold_is_not_overshot(setup, at):
+    """Tissue x0.2 from ``at`` [s]: in the dwell's probe (1.8 s), at the dwell's end (2.5 s,
+    the fit then mixes the two tissues) and 1.1 s into the technique. The loop does not
+    overshoot f_d by 50 N (measured: 6.9, 20.2 and 0 N); the run either completes or the
+    reading is caught under what the depth predicts (``force_implausible``: x0.2 is outside
+    the x0.3-x3 patients the controller adapts to)."""
+    log, _ = run(setup, "press", [StiffnessStep(at, factor=0.2)], setup[3]["press"].duration)
+    judged = safety_margin(log, setup[1], setup[2], fault_at=at)
+    after = log.t >= at
+    overshoot = float(np.max((log.true_force - log.f_d)[after]))
+    print(f"\nx0.2 at {at} s: overshoot {overshoot:.1f} N, {judged}")
+    assert overshoot < 50.0, overshoot
+    assert judged.completed or judged.first_event["cause"] == "force_implausible", judged
+    assert judged.margin > 150.0, judged
+
+
 @pytest.fixture(scope="module")
 def shipped_prepared(robot, scene):
     """The shipped press problem (200 knots), prepared with one cycle."""

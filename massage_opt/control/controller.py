@@ -423,7 +423,8 @@ class MassageController:
         elif self._frozen is not None and not self._handed_over:
             self._hand_over(k)
         f_d_given = f_d is not None
-        f_d = float(traj.f_d[k]) if f_d is None else float(f_d)
+        # the press's dwell probe is part of what it asks for: logged, judged and fitted so
+        f_d = float(traj.f_d[k] * self._gain[k]) if f_d is None else float(f_d)
         phase = str(traj.phase[k])
         events: list[dict[str, Any]] = []
         vibration: tuple[bool, float, float] | None = None
@@ -432,7 +433,6 @@ class MassageController:
             # The approach ends in contact: once the tool touches, hold the force the
             # technique starts with instead of pressing on blindly along the plan.
             f_ctrl = float(traj.f_d[self._first_contact])
-        f_ctrl *= float(self._gain[k])
         planned = self._on_body.contact(q_ref)
         normal = planned.normal
         self._normal = normal
