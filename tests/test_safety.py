@@ -369,6 +369,26 @@ def test_a_reading_far_under_the_fitted_tissue_trips_within_three_sensor_samples
         make_watchdog(limits, joints, plausible_margin=-1.0)
 
 
+def test_a_fit_its_readings_miss_trips_at_once(limits, joints):
+    """The controller's fit of the dwell's tissue comes with its RMS misfit: over the
+    tolerance (2 N) the first period it is given trips ``force_implausible`` with the
+    misfit; at or under it, or with no fit, nothing trips."""
+    force, q = 30.0 * np.array([0.0, 0.0, 1.0]), np.zeros(N)
+
+    def first(residual, **kwargs):
+        watchdog = make_watchdog(limits, joints, **kwargs)
+        return watchdog.check(SafetyInput(1.0, force, 1.0, q, q, True, 30.0,
+                                          fit_residual=residual))  # fmt: skip
+
+    events = first(2.5)
+    assert [e.cause for e in events] == ["force_implausible"], events
+    assert events[0].values == {"fit_residual": 2.5, "max": 2.0}
+    assert first(2.0) == [] and first(None) == [] and first(2.5, fit_tolerance=3.0) == []
+    assert first(float("nan"))[0].cause == "force_implausible"  # a NaN misfit is no fit
+    with pytest.raises(InvalidInput):
+        make_watchdog(limits, joints, fit_tolerance=0.0)
+
+
 def test_a_force_against_the_normal_trips_within_three_sensor_samples(limits, joints):
     """While in contact the body can only push the tool out along the normal (within the
     friction cone): a reading that points into the body (a flipped sign) trips after three

@@ -72,7 +72,7 @@ from massage_opt.model.body import Scene
 from massage_opt.model.geometry import ToolContact, ToolOnBody
 from massage_opt.model.limits import JointLimits
 from massage_opt.model.robot import Robot
-from massage_opt.safety.watchdog import TARE_TOLERANCE, SafetyInput, Watchdog
+from massage_opt.safety.watchdog import FIT_TOLERANCE, TARE_TOLERANCE, SafetyInput, Watchdog
 from massage_opt.techniques import TECHNIQUE_REGISTRY
 from massage_opt.timing.ruckig_retime import OnlineFilter
 from massage_opt.timing.trajectory import Trajectory
@@ -126,11 +126,15 @@ ESTIMATE_SPREAD = 5e-4
 #: to the plan's between PROBE_UP (raised cosines). The step moves the tool's depth on any
 #: patient, so the tissue fit has its spread: holding the plan's one force, the shipped
 #: 200-knot press on x2 tissue settled within 0.5 mm and had no fit (plate RMS 4.1 N over
-#: 12 s; with the probe 0.33 N, fit 1.57). The probe starts from the plan's force, not
+#: 12 s; with the probe 0.34 N, fit 1.56). The probe starts from the plan's force, not
 #: below it: started low, the 30-knot press on x3 landed at 48 N and lifted off in the
-#: rebound. The last third of the dwell settles the plan's force before the technique.
-DWELL_PROBE = 0.75
-PROBE_DOWN, PROBE_UP = (0.2, 0.3), (0.5, 0.65)  # shares of the dwell [-]
+#: rebound. It ends early, and the dwell's second half settles the plan's force before the
+#: technique: ending at 0.65 of the dwell, the suite's press tracked at 0.22 N RMS on the
+#: nominal tissue (0.15 N without a probe; now 0.16 N). Its depth has a narrow range on the
+#: patch layer: at 0.85 the shipped press on x2 moved too little to fit, and at 0.75 (0.77)
+#: the suite's press read the nominal patches as 0.72 (0.69), acted on as a softer patient.
+DWELL_PROBE = 0.8
+PROBE_DOWN, PROBE_UP = (0.1, 0.2), (0.3, 0.45)  # shares of the dwell [-]
 #: The estimated stiffness ratio to the body model's is kept within these [-].
 ESTIMATE_RANGE = (0.2, 5.0)
 #: A fitted ratio within this factor of 1 is the fit's own error, not another patient, and
@@ -352,6 +356,7 @@ class MassageController:
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
         self.fitted_ratio: float | None = None  # what the dwell's fit read
+        self.fit_residual: float | None = None  # its RMS misfit [N]
         # the fit itself: f^(1/n) = slope * depth + intercept (depth [m], f [N])
         self._law: tuple[float, float, float] | None = None
         self._dwell_force = 0.0
@@ -543,6 +548,7 @@ class MassageController:
                 normal=normal,
                 tare_shift=tare_shift,
                 expected_force=self._expected_force(measured, phase),
+                fit_residual=self.fit_residual if self._on_the_spot else None,
             ), events)  # fmt: skip
             if self.watchdog.tripped:
                 vibration = self.protective_stop() or vibration
@@ -751,6 +757,16 @@ class MassageController:
         root = f[keep] ** (1.0 / tissue.exponent)
         slope, intercept = (float(c) for c in np.polyfit(x[keep], root, 1))
         self._law = (slope, intercept, tissue.exponent) if slope > 0.0 else None
+        fitted = np.maximum(slope * x[keep] + intercept, 0.0) ** tissue.exponent
+        self.fit_residual = float(np.sqrt(np.mean((f[keep] - fitted) ** 2)))
+        if self._on_the_spot and self.fit_residual > FIT_TOLERANCE:
+            # the readings fit no one tissue: a sensor whose zero moved, or a patient who
+            # changed, in the dwell. The fit is not acted on; the watchdog stops the press.
+            log.warning("t = %.2f s: the dwell's readings miss the fitted tissue by %.1f N "
+                        "RMS (more than %.1f N): the fit is not used", t, self.fit_residual,
+                        FIT_TOLERANCE)  # fmt: skip
+            self._law, self._dwell_fit, self.stiffness_ratio = None, {}, 1.0
+            return
         # The tangent stiffness at the same force is r^(1/n) times the model's.
         ratio = float(np.clip(max(slope, 0.0) / tissue.stiffness ** (1.0 / tissue.exponent),
                               *ESTIMATE_RANGE))  # fmt: skip
@@ -840,6 +856,7 @@ class MassageController:
             # the patient's tissue against the body model's, from the contact dwell
             "stiffness_ratio": self.stiffness_ratio,
             "fitted_ratio": self.fitted_ratio,
+            "fit_residual": self.fit_residual,
         }  # fmt: skip
         if self.beat is not None:
             out["correction"] = {"name": self.beat.name, "delta_unit": self.beat.delta_unit,

@@ -45,6 +45,11 @@ TARE_TOLERANCE = 5.0
 #: models, the reading stayed within 2.6 N of it; a wrist that under-reads by 10 N
 #: mid-press falls 9.7 N under it.
 PLAUSIBLE_MARGIN = 5.0
+#: Largest RMS misfit [N] of the contact dwell's readings to the tissue fitted to them (a
+#: press). Over the shipped and the suite's press on patients x0.3 to x3, on both tissue
+#: models, it was at most 0.63 N (0.94 N under ten times the sensor's noise); a wrist that
+#: starts to under-read by 10 N in the dwell leaves 2.8 N, a x0.2 softening 4.7-5.4 N.
+FIT_TOLERANCE = 2.0
 
 
 @dataclass(frozen=True)
@@ -115,6 +120,9 @@ class SafetyInput:
         expected_force: The compressive force [N] the patient's tissue gives at the tool's
             measured depth, from the controller's fit of it (None: no fit): a reading far
             under it is not believed (an under-reading sensor makes the arm press harder).
+        fit_residual: The RMS misfit [N] of the readings the controller fitted that tissue
+            to (None: no fit): a fit they miss by more than the watchdog's
+            ``fit_tolerance`` was read off a sensor or a patient that changed under it.
     """
 
     t: float
@@ -129,6 +137,7 @@ class SafetyInput:
     normal: Any = None
     tare_shift: float | None = None
     expected_force: float | None = None
+    fit_residual: float | None = None
 
 
 class Watchdog:
@@ -165,6 +174,7 @@ class Watchdog:
             (and under the expected force, for the plausibility check).
         plausible_margin: How far [N] the compressive reading may fall under the
             ``expected_force`` while it is above the contact-lost level.
+        fit_tolerance: Largest ``fit_residual`` [N] (:data:`FIT_TOLERANCE`).
     """
 
     def __init__(
@@ -190,6 +200,7 @@ class Watchdog:
         direction_cosine: float = 0.5,
         direction_samples: int = 3,
         plausible_margin: float = PLAUSIBLE_MARGIN,
+        fit_tolerance: float = FIT_TOLERANCE,
     ) -> None:
         if not isinstance(limits, SafetyLimits):
             raise InvalidInput("limits", type(limits).__name__, "a SafetyLimits")
@@ -224,6 +235,7 @@ class Watchdog:
             raise InvalidInput("direction_samples", direction_samples, "an integer >= 1")
         self.direction_samples = int(direction_samples)
         self.plausible_margin = positive("plausible_margin", plausible_margin)
+        self.fit_tolerance = positive("fit_tolerance", fit_tolerance)
         self.events: list[SafetyEvent] = []
         self.reset()
 
@@ -439,6 +451,9 @@ class Watchdog:
                 cosine = float(raw[:3] @ n) / size if size > 0 else 0.0
                 out.append(("force_direction", {"force": size, "cosine": cosine,
                                                 "min_cosine": self.direction_cosine}))  # fmt: skip
+        if inp.fit_residual is not None and not float(inp.fit_residual) <= self.fit_tolerance:
+            out.append(("force_implausible", {"fit_residual": float(inp.fit_residual),
+                                              "max": self.fit_tolerance}))  # fmt: skip
         expected = inp.expected_force
         if expected is None:
             self._implausible = 0  # no fit to judge by: no run of samples under it
