@@ -44,6 +44,12 @@ logger = logging.getLogger(__name__)
 
 MIN_CYCLES = 5  # cycles needed to resolve a technique's frequency
 MIN_TECHNIQUE_TIME = 30.0  # [s] and at least this long (resolution 1/30 Hz)
+#: A guarded approach meets the skin at this share of the speed from which the arm can brake
+#: on the stiffest patient under the trip level [-]. That speed keeps the patient safe, not
+#: the landing: braked within the arm's limits from it, the suite's press on x3 tissue
+#: landed at 94 N for 21 N and lifted off after it, and the push lost contact on x1. At half
+#: of it the press lands at 44 N and both run (at a quarter the shipped push tracked worse).
+GUARDED_SHARE = 0.5
 
 
 @dataclass
@@ -140,7 +146,8 @@ def session_of(
         # guarded contact: meet the skin no faster than the arm can brake on the
         # stiffest patient the library supports
         q_touch = cycle.q[int(np.flatnonzero(cycle.f_d > 0)[0])]
-        guard = guarded_contact_speed(robot, scene, cycle.info.tool, q_touch).speed
+        guard = GUARDED_SHARE * guarded_contact_speed(robot, scene, cycle.info.tool,
+                                                      q_touch).speed  # fmt: skip
     return session(start, cycle, n, robot.limits, robot=robot, scene=scene, dwell=dwell,
                    contact_speed=guard)  # fmt: skip
 

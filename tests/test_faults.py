@@ -155,7 +155,9 @@ def test_body_shift_two_cm_up_into_the_tool_during_push(setup):
     log, watchdog = run(setup, "push", [shift], at + PUSH_AFTER)
     out = outcome(setup, log, at)
     common_checks(log, out, min_margin=10.0)
-    assert out["first_event"] in ("force_rate", "force_limit")
+    # the wrist reads the impact, not the tissue: 292-301 N while the tissue carries
+    # 114-118 N, so the first trip is the force's level or the sensor's range
+    assert out["first_event"] in ("force_rate", "force_limit", "sensor_saturated"), out
     assert 0 <= out["periods_to_stop"] <= 13  # within the 0.1 s ramp
 
 
@@ -427,14 +429,16 @@ def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
 
 
 def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup, prepared):
-    """The press's approach ends in a guarded leg: from 1 cm above the skin it descends no
-    faster than the speed at which the arm could still brake on tissue three times the
-    nominal stiffness, and once the palm touches the plan's remaining descent is not
-    followed. On x3 tissue from the start the press then lands under the trip level and
-    runs its technique; the same plan without the guard lands at twice the force and lifts
-    off (contact lost)."""
+    """The press's approach ends in a guarded leg: from 1 cm above the skin it descends at
+    half the speed at which the arm could still brake on tissue three times the nominal
+    stiffness, and once the palm touches, the reference brakes to rest there within the
+    arm's limits (every command's acceleration, by finite differences, within them). On x3
+    tissue from the start the press then lands under the trip level and runs its
+    technique; the same plan without the guard lands at twice the force and lifts off
+    (contact lost)."""
     from massage_opt.control.envelope import guarded_contact_speed
     from massage_opt.model.geometry import ToolOnBody
+    from massage_opt.pipeline import GUARDED_SHARE
     from massage_opt.sim.faults import parse_fault
     from massage_opt.timing.session import CONTACT_DWELL, GUARD_CLEARANCE, session
 
@@ -444,7 +448,7 @@ def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup,
     q_touch = traj.q[np.flatnonzero(traj.f_d > 0)[0]]
     guard = guarded_contact_speed(robot, scene, traj.info.tool, q_touch)
     assert guard.limit == limits.trip_force("lumbar", "palm") and guard.trip == "touch"
-    assert near["contact_speed"] == pytest.approx(0.9 * guard.speed, rel=0.02)  # 10 % margin
+    assert near["contact_speed"] == pytest.approx(0.9 * GUARDED_SHARE * guard.speed, rel=0.02)
     assert near["contact_speed"] < 0.6 * near["target_speed"], near  # slower than the rest
     tool = ToolOnBody(robot, traj.info.tool, scene)
     approach = traj.phase == "approach"
@@ -458,8 +462,11 @@ def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup,
     guarded, _ = run(setup, "press", stiff, duration)
     judged = safety_margin(guarded, scene, limits)
     assert judged.first_event is None and judged.completed, judged
-    assert judged.peak_true_force < 0.5 * guard.limit, judged  # measured: 43.0 N
+    assert judged.peak_true_force < 0.5 * guard.limit, judged  # measured: 44 N
     assert np.count_nonzero(guarded.phase == "technique") * PERIOD > 0.9
+    acceleration = np.abs(np.diff(guarded.q_command, 2, axis=0)) / PERIOD**2
+    assert np.all(acceleration <= 1.02 * robot.limits.acceleration), np.max(
+        acceleration / robot.limits.acceleration)  # measured: 1.00 (3.8 stopped dead)
 
     # the same cycle without the guarded leg (as sessions were built before it)
     cycle = retime(prepared["press"].plan, robot.limits, method="ruckig")

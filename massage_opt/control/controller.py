@@ -352,6 +352,10 @@ class MassageController:
         self._frozen: int | None = None
         self._handed_over = False
         self._zeros = np.zeros(robot.nq)
+        # A guarded touch brakes the reference to rest where it touched, within the arm's
+        # full limits: stopped dead, it asked joint 2 for 3.8x its acceleration limit for
+        # one period (by finite differences of the command), which a real arm refuses.
+        self._brake = OnlineFilter(robot.limits, self.period)
         # the patient's tissue, estimated over the contact dwell (force on offset)
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
@@ -423,8 +427,11 @@ class MassageController:
             str(traj.phase[k]) == "approach"
         ):
             self._frozen = k  # a guarded approach touched: it descends no further
+            # from the plan's state the last command was built on
+            j = max(k - 1, 0)
+            self._brake.reset(traj.q[j], traj.dq[j], traj.ddq[j])
         if self._frozen is not None and str(traj.phase[k]) == "approach":
-            q_ref, dq_ref, ddq_ref = traj.q[self._frozen], self._zeros, self._zeros
+            q_ref, dq_ref, ddq_ref = self._brake.step(traj.q[self._frozen])
         elif self._frozen is not None and not self._handed_over:
             self._hand_over(k)
         f_d_given = f_d is not None
