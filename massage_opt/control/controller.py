@@ -130,7 +130,7 @@ ESTIMATE_SPREAD = 5e-4
 #: below it: started low, the 30-knot press on x3 landed at 48 N and lifted off in the
 #: rebound. It ends early, and the dwell's second half settles the plan's force before the
 #: technique: ending at 0.65 of the dwell, the suite's press tracked at 0.22 N RMS on the
-#: nominal tissue (0.15 N without a probe; now 0.16 N). Its depth has a narrow range on the
+#: nominal tissue (0.15 N without a probe, and now). Its depth has a narrow range on the
 #: patch layer: at 0.85 the shipped press on x2 moved too little to fit, and at 0.75 (0.77)
 #: the suite's press read the nominal patches as 0.72 (0.69), acted on as a softer patient.
 DWELL_PROBE = 0.8

@@ -47,8 +47,9 @@ TARE_TOLERANCE = 5.0
 PLAUSIBLE_MARGIN = 5.0
 #: Largest RMS misfit [N] of the contact dwell's readings to the tissue fitted to them (a
 #: press). Over the shipped and the suite's press on patients x0.3 to x3, on both tissue
-#: models, it was at most 0.63 N (0.94 N under ten times the sensor's noise); a wrist that
-#: starts to under-read by 10 N in the dwell leaves 2.8 N, a x0.2 softening 4.7-5.4 N.
+#: models, it was at most 0.57 N (1.03 N under ten times the sensor's noise); a wrist that
+#: starts to under-read in the dwell leaves 2.1-2.7 N for 10 N (by its onset), 3.3 N for
+#: 15 N and 1.7 N for 8 N (not caught); a x0.2 softening leaves 4.6-5.1 N.
 FIT_TOLERANCE = 2.0
 
 
