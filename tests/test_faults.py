@@ -678,6 +678,11 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     judged = safety_margin(stiff, setup[1], setup[2])
     assert judged.first_event is None and judged.completed, judged
     assert judged.peak_true_force < 0.5 * judged.limit, judged
+    robot = setup[0]
+    for log in (nominal, stiff):  # the landing's brake and every command within the limits
+        acceleration = np.abs(np.diff(log.q_command, 2, axis=0)) / PERIOD**2
+        assert np.all(acceleration <= 1.02 * robot.limits.acceleration), np.max(
+            acceleration / robot.limits.acceleration)  # fmt: skip
     # no lift-off but the planned one: the correction for the stiffer tissue (-5 mm) moves
     # it earlier, the palm leaving while f_d is 15 N rather than the lift-off force (5 N)
     tech = stiff.mask("technique")
