@@ -100,6 +100,13 @@ def outcome(setup, log, fault_at):
     return out
 
 
+def acceleration_share(log, robot) -> float:
+    """The largest share of its acceleration limit [-] a joint command asks for, by finite
+    differences of the commands over the run."""
+    acceleration = np.abs(np.diff(log.q_command, 2, axis=0)) / PERIOD**2
+    return float(np.max(acceleration / robot.limits.acceleration))
+
+
 def common_checks(log, out, min_margin):
     assert np.all(np.isfinite(log.q_command)), "a non-finite command was sent"
     assert out["margin"] >= min_margin, out
@@ -464,9 +471,7 @@ def test_guarded_contact_lands_on_the_stiffest_patient_and_runs_the_press(setup,
     assert judged.first_event is None and judged.completed, judged
     assert judged.peak_true_force < 0.5 * guard.limit, judged  # measured: 44 N
     assert np.count_nonzero(guarded.phase == "technique") * PERIOD > 0.9
-    acceleration = np.abs(np.diff(guarded.q_command, 2, axis=0)) / PERIOD**2
-    assert np.all(acceleration <= 1.02 * robot.limits.acceleration), np.max(
-        acceleration / robot.limits.acceleration)  # measured: 1.00 (3.8 stopped dead)
+    assert acceleration_share(guarded, robot) <= 1.02  # measured: 1.00 (3.8 stopped dead)
 
     # the same cycle without the guarded leg (as sessions were built before it)
     cycle = retime(prepared["press"].plan, robot.limits, method="ruckig")
@@ -680,9 +685,7 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert judged.peak_true_force < 0.5 * judged.limit, judged
     robot = setup[0]
     for log in (nominal, stiff):  # the landing's brake and every command within the limits
-        acceleration = np.abs(np.diff(log.q_command, 2, axis=0)) / PERIOD**2
-        assert np.all(acceleration <= 1.02 * robot.limits.acceleration), np.max(
-            acceleration / robot.limits.acceleration)  # fmt: skip
+        assert acceleration_share(log, robot) <= 1.02  # 3.7 stopped dead
     # no lift-off but the planned one: the correction for the stiffer tissue (-5 mm) moves
     # it earlier, the palm leaving while f_d is 15 N rather than the lift-off force (5 N)
     tech = stiff.mask("technique")

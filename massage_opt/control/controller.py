@@ -74,6 +74,7 @@ from massage_opt.model.limits import JointLimits
 from massage_opt.model.robot import Robot
 from massage_opt.safety.watchdog import FIT_TOLERANCE, TARE_TOLERANCE, SafetyInput, Watchdog
 from massage_opt.techniques import TECHNIQUE_REGISTRY
+from massage_opt.techniques.base import rise
 from massage_opt.timing.ruckig_retime import OnlineFilter
 from massage_opt.timing.trajectory import Trajectory
 
@@ -365,9 +366,10 @@ class MassageController:
         self._law: tuple[float, float, float] | None = None
         self._dwell_force = 0.0
         self._depth_prev: tuple[float, float] | None = None  # last period's (t [s], depth [m])
-        # the share of f_d asked for at each sample (the press's dwell probe)
-        self._gain = (_dwell_probe(session.phase) if self._on_the_spot and not self._vibration
-                      else np.ones(session.n_samples))  # fmt: skip
+        # the force asked for at each sample [N]: the plan's f_d, times the press's dwell
+        # probe; logged, judged and fitted so
+        self._f_d = (session.f_d * _dwell_probe(session.phase)
+                     if self._on_the_spot and not self._vibration else session.f_d)  # fmt: skip
         self._dwell_depth = 0.0  # the body model's depth at the dwell's force [m]
         self._x_c = 0.0
         self._realized = 0.0  # the offset the filtered correction realizes [m]
@@ -407,7 +409,7 @@ class MassageController:
         traj = self.session
         ks = int(round(stamp / self.period)) - ACTUATION_DELAY
         ks = min(max(ks, 0), traj.n_samples - 1)
-        then = float(traj.f_d[ks] * self._gain[ks])
+        then = float(self._f_d[ks])
         return then if then > 0.0 else f_ctrl
 
     # ---------------------------------------------------------------------------- a period
@@ -435,8 +437,7 @@ class MassageController:
         elif self._frozen is not None and not self._handed_over:
             self._hand_over(k)
         f_d_given = f_d is not None
-        # the press's dwell probe is part of what it asks for: logged, judged and fitted so
-        f_d = float(traj.f_d[k] * self._gain[k]) if f_d is None else float(f_d)
+        f_d = float(self._f_d[k]) if f_d is None else float(f_d)
         phase = str(traj.phase[k])
         events: list[dict[str, Any]] = []
         vibration: tuple[bool, float, float] | None = None
@@ -725,8 +726,7 @@ class MassageController:
         where the fit holds; vibrate has no fit), None elsewhere."""
         if self._law is None or phase != "technique" or measured is None or not self._on_the_spot:
             return None
-        slope, intercept, n = self._law
-        return max(slope * _depth(measured) + intercept, 0.0) ** n
+        return float(_law_force(self._law, _depth(measured)))
 
     def _hand_over(self, k: int) -> None:
         """The approach froze at its touch; from sample ``k`` the plan is the reference
@@ -763,9 +763,9 @@ class MassageController:
         tissue = self.scene.region(self.region).tissue
         root = f[keep] ** (1.0 / tissue.exponent)
         slope, intercept = (float(c) for c in np.polyfit(x[keep], root, 1))
-        self._law = (slope, intercept, tissue.exponent) if slope > 0.0 else None
-        fitted = np.maximum(slope * x[keep] + intercept, 0.0) ** tissue.exponent
-        self.fit_residual = float(np.sqrt(np.mean((f[keep] - fitted) ** 2)))
+        law = (slope, intercept, tissue.exponent)
+        self._law = law if slope > 0.0 else None
+        self.fit_residual = float(np.sqrt(np.mean((f[keep] - _law_force(law, x[keep])) ** 2)))
         if self._on_the_spot and self.fit_residual > FIT_TOLERANCE:
             # the readings fit no one tissue: a sensor whose zero moved, or a patient who
             # changed, in the dwell. The fit is not acted on; the watchdog stops the press.
@@ -882,15 +882,17 @@ def _dwell_probe(phase: np.ndarray) -> np.ndarray:
         return gain
     a, b, c, d = (dwell[0] + int(share * dwell.size) for share in (*PROBE_DOWN, *PROBE_UP))
     step = 1.0 - DWELL_PROBE
-    gain[a:b] -= step * _rise(b - a)
+    gain[a:b] -= step * rise(np.arange(b - a) / max(b - a, 1))
     gain[b:c] = DWELL_PROBE
-    gain[c:d] = DWELL_PROBE + step * _rise(d - c)
+    gain[c:d] = DWELL_PROBE + step * rise(np.arange(d - c) / max(d - c, 1))
     return gain
 
 
-def _rise(n: int) -> np.ndarray:
-    """n samples of a raised cosine from 0 towards 1 [-]."""
-    return 0.5 - 0.5 * np.cos(np.pi * np.arange(n) / max(n, 1))
+def _law_force(law: tuple[float, float, float], depth: Any) -> Any:
+    """The force [N] of the fitted law ``(slope, intercept, n)``, f^(1/n) = slope * depth +
+    intercept, at ``depth`` [m] (a number or an array)."""
+    slope, intercept, n = law
+    return np.maximum(slope * depth + intercept, 0.0) ** n
 
 
 def _depth(contact: ToolContact) -> float:
