@@ -213,8 +213,8 @@ class MassageController:
         payload_mass: Mass below the wrist sensor [kg] (the F/T driver's payload setting).
         admittance: The adaptive admittance (default: :class:`AdaptiveAdmittance` at the
             session's period); the controller works on a copy, whose mass and damping it
-            scales by the patient's fitted stiffness ratio after the contact dwell
-            (:attr:`stiffness_ratio`, press only).
+            scales for the patient's tissue fitted in the contact dwell
+            (:attr:`stiffness_ratio`; press and push, see :meth:`_schedule`).
         watchdog: Optional :class:`~massage_opt.safety.Watchdog` screening every
             command; its trip starts the protective stop.
         learn: Add the cycle-to-cycle learned feed-forward (default on for push: a stroke
@@ -747,8 +747,9 @@ class MassageController:
         """At the end of the contact dwell: the tissue's tangent stiffness from the dwell's
         samples (least squares of the body model's law on the measured depth), as a ratio
         to the body model's at the same force; the admittance's mass and damping are
-        scaled by it (the loop's dynamics then stay those it was tuned for) and the plan's
-        indentation is corrected for it (:meth:`_feed_forward`). A stroke's ratio is the
+        scaled by it (the loop's dynamics then stay those it was tuned for; on a stiffer
+        patient by its n-th power, a slower loop) and the plan's indentation is corrected
+        for it (:meth:`_feed_forward`). A stroke's ratio is the
         dwell's depth ratio instead (below)."""
         x, f = (np.array(v) for v in zip(*self._dwell_fit.values(), strict=True))
         keep = f > CONTACT_FORCE
@@ -793,8 +794,16 @@ class MassageController:
             self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
             return
         self.stiffness_ratio = ratio
-        self.admittance.mass *= ratio
-        self.admittance.damping *= ratio
+        # Scaled by the tangent ratio the loop keeps its dynamics. A stiffer patient's are
+        # slowed further, to its law's stiffness factor (ratio^n): the palm's position
+        # errors along a stroke (the skin's shape under a flat palm) turn into ratio times
+        # the force there, and a loop as fast as the nominal's chases them with its
+        # delay. The suite's push on x3 tracked at 8.6 N RMS (2.0x nominal), now 6.9 N;
+        # the press is unchanged (0.27 / 0.28 N). A softer patient's loop sped up more
+        # than the tangent ratio tracked worse (the suite's push on x0.3 8.3 -> 9.5 N).
+        gain = ratio**tissue.exponent if ratio > 1.0 else ratio
+        self.admittance.mass *= gain
+        self.admittance.damping *= gain
         if self.learner is not None:  # its force-to-offset gain too
             self.learner.k_nominal *= ratio
         log.info("t = %.2f s: tissue %.2f x the body model's (tangent, over %.1f mm); "
