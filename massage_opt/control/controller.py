@@ -94,6 +94,10 @@ WINDUP = 1e-3
 CATCH_UP = 0.05
 #: How far ahead the correction's room looks at the plan's use of the joints [s]
 LOOKAHEAD = 0.3
+#: ... along a stroke: its correction moves all along it, and where the plan's lift-off
+#: takes the room (joint 2's jerk room from 72 to 10 rad/s^3), 0.3 s of warning was too
+#: little to brake within what is left (see MassageController)
+STROKE_LOOKAHEAD = 1.1
 #: Control periods from a command to the arm's being there: a command goes out at the start
 #: of a period and is reached at its end (servo_j; the simulated servo interpolates to it),
 #: so a sample taken during the period finds the arm where the plan was one period
@@ -303,15 +307,22 @@ class MassageController:
         # Ruckig filter would lag (a time-optimal move to each next state is not the plan).
         # So the filter smooths the controller's correction only, within the headroom the
         # plan leaves: plan + correction then stays within the joint limits.
-        # A tool that stays on its spot (press, vibrate) gets the room the plan leaves at
-        # each sample from its touch on; a stroke or a strike, and any tool before it
-        # touches, the least room of the session. Given more, the push's correction
-        # followed its profile's lift-off dips and rang (22 N bursts on x0.3 tissue,
-        # against 6 N). Held to the least room (10 % of joint 2's jerk) through the landing
-        # and the dwell, the press's filter lagged the admittance by about 0.1 s, and on x3
-        # tissue the shipped press overshot outward and lifted off at 1.75 s.
+        # A tool that stays on its spot (press, vibrate) or strokes (push) gets the room
+        # the plan leaves at each sample from its touch on; a strike, and any tool before
+        # it touches, the least room of the session. Held to the least room (10 % of joint
+        # 2's jerk) through the landing and the dwell, the press's filter lagged the
+        # admittance by about 0.1 s, and on x3 tissue the shipped press overshot outward
+        # and lifted off at 1.75 s. Held to it along the stroke, the push could not follow
+        # its planned landing on a softer patient (the suite's push on x0.3: 8.1 N RMS, now
+        # 5.1 N; on x1 4.3 N, now 2.9 N). A stroke's room looks further ahead: with 0.3 s,
+        # the room fell under the filter's running correction where the plan's lift-off
+        # begins, and on x0.3 the palm overshot 3.5 mm into the body (47 N) and then lifted
+        # off (contact_lost).
         self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
-        self._room = correction_room(robot.limits, session)
+        stroke = kind is not None and kind.motion == "sweep"
+        self._room_per_sample = self._on_the_spot or stroke
+        self._room = correction_room(robot.limits, session,
+                                     lookahead=STROKE_LOOKAHEAD if stroke else LOOKAHEAD)
         self.correction_limits = self._room.whole()
         self._room_k = -1
         self._shift = np.zeros(robot.nq)  # the feed-forward in the reference [rad]
@@ -647,7 +658,9 @@ class MassageController:
         [rad] about the stroke's x axis): position, velocity and acceleration of the
         command. The part ``base`` [m] of the offset goes into the reference as it is; the
         rest goes through the filter, within the room the plan leaves at sample ``k``."""
-        if self._on_the_spot and k != self._room_k and (k >= self._tech_start or self._touching):
+        if self._room_per_sample and k != self._room_k and (
+            k >= self._tech_start or self._touching
+        ):
             self._room_k = k
             self._filter.set_limits(self._room.at(k))
         inward = self._R_base.T @ (-normal)
