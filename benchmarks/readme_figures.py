@@ -343,6 +343,11 @@ def _run_reproduce(out: Path | None) -> dict[str, Any]:
         return json.loads(result.files["report"].read_text(encoding="utf-8"))
 
 
+def _read(path: Path) -> str:
+    with open(path, encoding="utf-8", newline="") as fh:  # keep its line endings
+        return fh.read()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     source = parser.add_mutually_exclusive_group()
@@ -356,8 +361,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--readme", type=Path, default=README, help="default: the project's")
     args = parser.parse_args(argv)
     try:
-        with open(args.readme, encoding="utf-8", newline="") as fh:  # keep its line endings
-            text = fh.read()
+        text = _read(args.readme)
         for name in BLOCKS:  # a README without its markers fails before a long run
             _span(text, name, str(args.readme))
         if args.report is not None:
@@ -374,7 +378,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"readme_figures: error: {exc}", file=sys.stderr)
         return 2
     if args.write:
-        new = replace_blocks(text, blocks, str(args.readme))
+        try:
+            # read again: the run takes minutes, and an edit made meanwhile must stay
+            text = _read(args.readme)
+            new = replace_blocks(text, blocks, str(args.readme))
+        except (MassageOptError, OSError) as exc:
+            print(f"readme_figures: error: {exc}", file=sys.stderr)
+            return 2
         if new != text:
             write_text_atomic(args.readme, new)
             print(f"updated {args.readme}")

@@ -168,6 +168,23 @@ def test_check_fails_on_mismatch_and_passes_after_write(figures, files, capsys):
     assert readme.read_text() == after
 
 
+def test_write_keeps_an_edit_made_during_the_run(figures, files, monkeypatch):
+    """A full run takes minutes: --write updates the README as it is when the run ends,
+    not as it was read at the start."""
+    readme, report = files
+    render = figures.render
+
+    def edit_then_render(*args, **kwargs):
+        readme.write_text(readme.read_text() + "\nAn edit made during the run.\n")
+        return render(*args, **kwargs)
+
+    monkeypatch.setattr(figures, "render", edit_then_render)
+    assert figures.main(["--report", str(report), "--readme", str(readme), "--write"]) == 0
+    after = readme.read_text()
+    assert after.endswith("An edit made during the run.\n")
+    assert "| press | 1.50 / 20.2 | 0.31 / 0.77 |" in after
+
+
 def test_timing_is_not_checked_but_a_cell_is(figures, files):
     readme, report = files
     assert figures.main(["--report", str(report), "--readme", str(readme), "--write"]) == 0
