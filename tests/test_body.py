@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from massage_opt.errors import InvalidInput, UnknownName
+from massage_opt.model import footprint
 from massage_opt.model.body import Tissue
 
 
@@ -158,3 +159,25 @@ def test_a_flat_palm_meets_the_lumbar_hollow_before_its_centre(scene):
         assert footprint.sag(scene, "palm", 0.40, 0.05) > sag[0]
     finally:
         monkey.undo()
+
+
+def test_a_palm_across_a_region_boundary_meets_both_tissues(scene):
+    """Each region's share of the palm's footprint: whole inside a region, about half
+    each with the centre on the lumbar/hip boundary, the area of a disc's segment
+    between, summing to 1 everywhere; a point tool: the region under it."""
+    y = 0.05
+    xs = np.linspace(0.40, 0.66, 2601)
+    names = scene.region_names(xs, np.full_like(xs, y))
+    edge = float(xs[np.flatnonzero(names == "hip")[0]])  # the first hip sample
+    r = footprint.FOOTPRINT_RADIUS["palm"]
+    at = np.array([0.40, edge - 0.5 * r, edge, edge + 0.5 * r, 0.64])
+    shares = footprint.region_shares(scene, "palm", at, np.full_like(at, y), "lumbar")
+    total = sum(shares.values())
+    np.testing.assert_allclose(total, 1.0)
+    hip = shares["hip"]
+    assert hip[0] == 0.0 and hip[-1] == pytest.approx(1.0) and abs(hip[2] - 0.5) < 0.05
+    # a disc's segment beyond a line at distance r/2 from its centre: 19.6 % of its area
+    segment = (np.arccos(0.5) - 0.5 * np.sqrt(0.75)) / np.pi
+    assert abs(hip[1] - segment) < 0.03 and abs(hip[3] - (1.0 - segment)) < 0.03
+    point = footprint.region_shares(scene, "fist", at, np.full_like(at, y), "lumbar")
+    np.testing.assert_array_equal(point["hip"], [0.0, 0.0, 1.0, 1.0, 1.0])

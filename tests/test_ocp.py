@@ -18,10 +18,12 @@ import pinocchio as pin
 import pytest
 
 from massage_opt.errors import InfeasibleTechnique, UnknownName
+from massage_opt.model.footprint import region_shares
 from massage_opt.model.kinematics import frame_pose
 from massage_opt.model.spheres import SphereCover
 from massage_opt.ocp import build_ocp, check_solution, solve_ocp
 from massage_opt.ocp.constraints import LinkClearance
+from massage_opt.ocp.template import Template
 from massage_opt.pipeline import prepare
 from massage_opt.planner import load_plan, plan
 from massage_opt.problem import load_problem
@@ -61,7 +63,6 @@ def test_constraints_hold_between_knots(plans, robot, scene, technique):
     problem = load_problem(technique)
     cone = math.radians(problem.constraints.cone)
     tpl_max = 0.0
-    from massage_opt.ocp.template import Template
 
     template = Template(problem, scene, p.force.profile, p.period, p.amplitude, len(p.t) - 1)
     ref = template.sample(fine["t"])
@@ -457,3 +458,24 @@ def test_a_fatrop_beat_retimes_with_toppra(robot, scene):
     traj = retime(p, robot.limits, method="toppra")
     assert traj.check(robot.limits).ok
     assert traj.duration >= 1.0  # TOPPRA's own timing: no faster than the plan allows
+
+
+def test_the_push_plans_the_law_of_the_tissues_under_the_palm(scene):
+    """The push's nominal indentation uses the regions' laws over the palm's footprint:
+    each share's law together gives the force, and the depth for a constant force runs
+    smoothly across the lumbar/hip boundary instead of stepping where the centre
+    crosses."""
+    template = Template(load_problem("push"), scene, fitted_profile("push"))
+    xs = np.linspace(0.45, 0.62, 341)
+    ys = np.full_like(xs, 0.05)
+    force = np.full_like(xs, 30.0)
+    depth = template._depths(xs, ys, force)
+    lumbar, hip = (scene.region(n).tissue for n in ("lumbar", "hip"))
+    assert depth[0] == pytest.approx(lumbar.capped_depth(30.0), rel=1e-9)
+    assert depth[-1] == pytest.approx(hip.capped_depth(30.0), rel=1e-9)
+    step = lumbar.capped_depth(30.0) - hip.capped_depth(30.0)
+    assert np.all(np.diff(depth) >= -1e-12)  # deeper into the softer hip, monotonically
+    assert np.max(np.diff(depth)) < 0.1 * abs(step)  # no step at the boundary
+    shares = region_shares(scene, "palm", xs, ys, "lumbar")
+    together = sum(w * scene.region(n).tissue.force(depth) for n, w in shares.items())
+    np.testing.assert_allclose(together, 30.0, rtol=1e-9)

@@ -59,4 +59,29 @@ def sag(scene, tool: str, x, y) -> np.ndarray:
     return np.maximum(rise.max(axis=1), 0.0).reshape(x.shape)
 
 
-__all__ = ["FOOTPRINT_RADIUS", "sag"]
+def region_shares(scene, tool: str, x, y, default: str) -> dict[str, np.ndarray]:
+    """Each region's share [-] of ``tool``'s footprint, by area, at skin points ``x``,
+    ``y`` [m] (arrays of one shape): {region name: shares}, summing to 1 at every point;
+    a point tool's whole share is the region under it. Footprint points over no region
+    count as ``default``'s.
+
+    A flat palm across a region boundary meets both regions' tissue, each over its part of
+    the pad (the simulated skin shares the force so, :mod:`massage_opt.sim.skin`). The
+    disc is taken in the horizontal plane: on this body's slopes its projection differs
+    from the tangent disc by a few per cent of its area."""
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    radius = FOOTPRINT_RADIUS.get(tool, 0.0)
+    if radius <= 0.0:
+        du = dv = np.zeros(1)
+        weight = np.ones(1)
+    else:
+        # ring midpoints, each point weighted by its ring's radius: equal areas
+        r = radius * (np.arange(_RINGS) + 0.5) / _RINGS
+        a = 2.0 * np.pi * np.arange(_POINTS) / _POINTS
+        du, dv = (r[:, None] * np.cos(a)).ravel(), (r[:, None] * np.sin(a)).ravel()
+        weight = np.repeat(r, _POINTS) / (r.sum() * _POINTS)
+    names = scene.region_names(x[..., None] + du, y[..., None] + dv, default)
+    return {str(n): np.sum(weight * (names == n), axis=-1) for n in set(names.ravel())}
+
+
+__all__ = ["FOOTPRINT_RADIUS", "region_shares", "sag"]
