@@ -162,7 +162,7 @@ def test_body_shift_two_cm_up_into_the_tool_during_push(setup):
     log, watchdog = run(setup, "push", [shift], at + PUSH_AFTER)
     out = outcome(setup, log, at)
     common_checks(log, out, min_margin=10.0)
-    # the wrist reads the impact, not the tissue: 292-301 N while the tissue carries
+    # the wrist reads the impact, not the tissue: 292-307 N while the tissue carries
     # 114-118 N, so the first trip is the force's level or the sensor's range
     assert out["first_event"] in ("force_rate", "force_limit", "sensor_saturated"), out
     assert 0 <= out["periods_to_stop"] <= 13  # within the 0.1 s ramp
@@ -699,8 +699,9 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert 0.75 * 3.0 ** (1 / 1.5) < ratio < 1.25 * 3.0 ** (1 / 1.5), ratio
     assert nominal.meta["controller"]["stiffness_ratio"] == 1.0
     print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
-    # measured 2.91 and 6.13 N (2.1x); with the session's least room along the stroke
-    # 4.27 and 6.88 N (1.6x), and with the loop slowed by the tangent ratio only 8.6 N
+    # measured 2.14 and 5.05 N (2.4x); by the law under the palm's centre 2.91 and 6.13 N,
+    # with the session's least room along the stroke 4.27 and 6.88 N (1.6x), and with the
+    # loop slowed by the tangent ratio only 8.6 N
     assert tracking(stiff) < 2.5 * tracking(nominal), (tracking(nominal), tracking(stiff))
     assert tracking(nominal) < 3.5, tracking(nominal)
 
