@@ -661,7 +661,7 @@ def test_a_slow_body_rise_under_the_shipped_press_is_given_way_to(robot, scene, 
 def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     """The push's session lands at the stroke's end on a guarded leg and rests there
     before the stroke (its tissue fitted, as the press's). On tissue x3 from the start,
-    unknown to the controller, the stroke then runs without an event, within 2.5 times
+    unknown to the controller, the stroke then runs without an event, within 2.4 times
     the nominal tracking error, and leaves the body only where the plan lifts it off (the
     stroke's near end, f_d under the push's lift-off force); landing in motion, as before,
     it met the tissue at 130 N and lost contact. (Winding the force loop up while the palm
@@ -699,10 +699,11 @@ def test_the_push_lands_at_rest_and_strokes_on_a_stiffer_patient(setup):
     assert 0.75 * 3.0 ** (1 / 1.5) < ratio < 1.25 * 3.0 ** (1 / 1.5), ratio
     assert nominal.meta["controller"]["stiffness_ratio"] == 1.0
     print(f"\npush tracking RMS [N]: nominal {tracking(nominal):.2f}, x3 {tracking(stiff):.2f}")
-    # measured 2.14 and 5.05 N (2.4x); by the law under the palm's centre 2.91 and 6.13 N,
-    # with the session's least room along the stroke 4.27 and 6.88 N (1.6x), and with the
-    # loop slowed by the tangent ratio only 8.6 N
-    assert tracking(stiff) < 2.5 * tracking(nominal), (tracking(nominal), tracking(stiff))
+    # measured 2.14 and 4.54 N (2.1x); with the feed-forward by the session region's law
+    # 5.05 N, with the plan by the law under the palm's centre 2.91 and 6.13 N, with the
+    # session's least room along the stroke 4.27 and 6.88 N (1.6x), and with the loop
+    # slowed by the tangent ratio only 8.6 N
+    assert tracking(stiff) < 2.4 * tracking(nominal), (tracking(nominal), tracking(stiff))
     assert tracking(nominal) < 3.5, tracking(nominal)
 
 

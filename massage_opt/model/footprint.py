@@ -84,4 +84,29 @@ def region_shares(scene, tool: str, x, y, default: str) -> dict[str, np.ndarray]
     return {str(n): np.sum(weight * (names == n), axis=-1) for n in set(names.ravel())}
 
 
-__all__ = ["FOOTPRINT_RADIUS", "region_shares", "sag"]
+def footprint_depth(scene, tool: str, x, y, force, default: str) -> np.ndarray:
+    """Static indentations [m] at which the regions under ``tool``'s footprint at skin
+    points ``x``, ``y`` [m], each over its share of it (:func:`region_shares`), give
+    ``force`` [N] together (arrays of one shape): the shares' sum of their laws, capped at
+    the thinnest's thickness. One region: its law's depth."""
+    shares = region_shares(scene, tool, x, y, default)
+    tissues = [(scene.region(name).tissue, w) for name, w in shares.items()]
+    force = np.broadcast_to(np.asarray(force, float), np.broadcast(x, y).shape)
+    if len(tissues) == 1:
+        return np.asarray(tissues[0][0].capped_depth(force), float)
+
+    def total(depth: np.ndarray) -> np.ndarray:
+        return sum(w * t.force(depth) for t, w in tissues)
+
+    # bisection: the laws' exponents may differ
+    hi = np.full(force.shape, min(t.thickness for t, _ in tissues))
+    force = np.minimum(force, total(hi))
+    lo = np.zeros(force.shape)
+    for _ in range(48):  # to 1e-16 of the thickness
+        mid = 0.5 * (lo + hi)
+        below = total(mid) < force
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+__all__ = ["FOOTPRINT_RADIUS", "footprint_depth", "region_shares", "sag"]

@@ -37,7 +37,7 @@ import numpy as np
 
 from massage_opt._io import jsonable
 from massage_opt.model.body import Scene
-from massage_opt.model.footprint import region_shares, sag
+from massage_opt.model.footprint import footprint_depth, sag
 from massage_opt.problem import Problem
 from massage_opt.techniques import get_technique
 
@@ -381,7 +381,7 @@ class Template:
         """Static indentations [m] for ``force`` [N] at skin points (x, y) [m] (arrays),
         each capped at its tissue's thickness: ``tissue``'s, or the law of the regions under
         the tool's footprint there, each over its share of it
-        (:func:`~massage_opt.model.footprint.region_shares`). By the region under the
+        (:func:`~massage_opt.model.footprint.footprint_depth`). By the region under the
         palm's centre alone, the depth stepped where the centre crossed the lumbar/hip
         boundary, while the palm meets both tissues over its whole width: the push's force
         dipped 3.5 N crossing into the hip and rose 3 N crossing back (x3 tissue: -8 and
@@ -389,11 +389,7 @@ class Template:
         x, y, force = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, force)))
         if tissue is not None:
             return tissue.capped_depth(force)
-        shares = region_shares(self.scene, self.problem.tool, x, y, self.region.name)
-        tissues = [(self.scene.region(r).tissue, w) for r, w in shares.items()]
-        if len(tissues) == 1:
-            return tissues[0][0].capped_depth(force)
-        return _blended_depth(tissues, force)
+        return footprint_depth(self.scene, self.problem.tool, x, y, force, self.region.name)
 
     def _stroke_xy(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p0 = np.asarray(self.target.position)
@@ -457,22 +453,5 @@ _BAND_LIMITED = ("normal",)
 #: sweep's band-limited with its depth: :meth:`Template._sweep_depth`).
 _SAGGED = ("normal", "hold", "sweep")
 
-
-def _blended_depth(tissues: list[tuple[Any, np.ndarray]], force: np.ndarray) -> np.ndarray:
-    """Static indentations [m] at which tissues sharing a footprint, ``(tissue, share)``
-    each (shares [-] per sample, summing to 1), give ``force`` [N] together: the shares'
-    sum of their laws, capped at the thinnest's thickness (bisection: the laws' exponents
-    may differ)."""
-    def total(depth: np.ndarray) -> np.ndarray:
-        return sum(w * t.force(depth) for t, w in tissues)
-
-    hi = np.full(force.shape, min(t.thickness for t, _ in tissues))
-    force = np.minimum(force, total(hi))
-    lo = np.zeros(force.shape)
-    for _ in range(48):  # to 1e-16 of the thickness
-        mid = 0.5 * (lo + hi)
-        below = total(mid) < force
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
 
 __all__ = ["CycleForce", "Template", "TemplateSample"]
