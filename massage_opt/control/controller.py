@@ -314,11 +314,11 @@ class MassageController:
         # 2's jerk) through the landing and the dwell, the press's filter lagged the
         # admittance by about 0.1 s, and on x3 tissue the shipped press overshot outward
         # and lifted off at 1.75 s. Held to it along the stroke, the push could not follow
-        # its planned landing on a softer patient (the suite's push on x0.3: 8.1 N RMS, now
-        # 5.1 N; on x1 4.3 N, now 2.9 N). A stroke's room looks further ahead: with 0.3 s,
-        # the room fell under the filter's running correction where the plan's lift-off
-        # begins, and on x0.3 the palm overshot 3.5 mm into the body (47 N) and then lifted
-        # off (contact_lost).
+        # its planned landing on a softer patient (the suite's push on x0.3: 8.1 N RMS, with
+        # this room 5.1 N; on x1 4.3 and 2.9 N). A stroke's room looks further ahead: with
+        # 0.3 s, the room fell under the filter's running correction where the plan's
+        # lift-off begins, and on x0.3 the palm overshot 3.5 mm into the body (47 N) and
+        # then lifted off (contact_lost).
         self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
         stroke = kind is not None and kind.motion == "sweep"
         self._room_per_sample = self._on_the_spot or stroke
@@ -522,7 +522,7 @@ class MassageController:
         # lifts the palm off, a clearance, not an indentation) and by the law of the
         # regions under the palm, as the plan's. By the session region's law (the law of
         # the region under the palm's centre steps at a boundary) the suite's push on x3
-        # tracked at 3.3 N RMS on the skin, now 2.7 N.
+        # tracked at 3.3 N RMS on the skin, by this one 2.7 N.
         if phase != "technique":
             x_ff = 0.0
         elif self._on_the_spot:
@@ -815,9 +815,9 @@ class MassageController:
         # slowed further, to its law's stiffness factor (ratio^n): the palm's position
         # errors along a stroke (the skin's shape under a flat palm) turn into ratio times
         # the force there, and a loop as fast as the nominal's chases them with its
-        # delay. The suite's push on x3 tracked at 8.6 N RMS (2.0x nominal), now 6.9 N;
-        # the press is unchanged (0.27 / 0.28 N). A softer patient's loop sped up more
-        # than the tangent ratio tracked worse (the suite's push on x0.3 8.3 -> 9.5 N).
+        # delay. When this came in, the suite's push on x3 went from 8.6 to 6.9 N RMS, and
+        # the press from 0.27 to 0.28 N. A softer patient's loop sped up more than the
+        # tangent ratio tracked worse (the suite's push on x0.3 8.3 -> 9.5 N).
         gain = ratio**tissue.exponent if ratio > 1.0 else ratio
         self.admittance.mass *= gain
         self.admittance.damping *= gain
