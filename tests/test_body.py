@@ -3,6 +3,8 @@ targets, and reachability of every target by the Zu7 with the hand (checked with
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import casadi as ca
 import numpy as np
 import pinocchio as pin
@@ -159,6 +161,25 @@ def test_a_flat_palm_meets_the_lumbar_hollow_before_its_centre(scene):
         assert footprint.sag(scene, "palm", 0.40, 0.05) > sag[0]
     finally:
         monkey.undo()
+
+
+def test_tissues_sharing_a_footprint_give_the_force_together():
+    """The depth at which two tissues, each over its share, give a force together: one
+    power law when their exponents agree, a bisection when they differ; capped at the
+    thickness of the thinner one with a share there."""
+    first = Tissue(stiffness=30000.0, exponent=1.5, damping=0.3, thickness=0.04)
+    laws = {"first": first}
+    scene = SimpleNamespace(region=lambda name: SimpleNamespace(tissue=laws[name]))
+    w = np.array([0.0, 0.3, 0.7, 1.0])
+    for second in (first.scaled(0.5), Tissue(stiffness=5000.0, exponent=1.2, damping=0.3,
+                                             thickness=0.03)):  # fmt: skip
+        laws["second"] = second
+        depth = footprint.shared_depth(scene, {"first": 1.0 - w, "second": w}, 25.0)
+        together = (1.0 - w) * first.force(depth) + w * second.force(depth)
+        np.testing.assert_allclose(together, 25.0, rtol=1e-9)
+        deep = footprint.shared_depth(scene, {"first": 1.0 - w, "second": w}, 1e5)
+        thin = second.thickness
+        np.testing.assert_allclose(deep, [0.04, min(thin, 0.04), min(thin, 0.04), thin])
 
 
 def test_a_palm_across_a_region_boundary_meets_both_tissues(scene):

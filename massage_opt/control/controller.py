@@ -784,12 +784,14 @@ class MassageController:
         law = (slope, intercept, tissue.exponent)
         self._law = law if slope > 0.0 else None
         self.fit_residual = float(np.sqrt(np.mean((f[keep] - _law_force(law, x[keep])) ** 2)))
-        if self._on_the_spot and self.fit_residual > FIT_TOLERANCE:
+        # the watchdog's tolerance where there is one: a fit it accepts is used
+        tolerance = FIT_TOLERANCE if self.watchdog is None else self.watchdog.fit_tolerance
+        if self._on_the_spot and self.fit_residual > tolerance:
             # the readings fit no one tissue: a sensor whose zero moved, or a patient who
             # changed, in the dwell. The fit is not acted on; the watchdog stops the press.
             log.warning("t = %.2f s: the dwell's readings miss the fitted tissue by %.1f N "
                         "RMS (more than %.1f N): the fit is not used", t, self.fit_residual,
-                        FIT_TOLERANCE)  # fmt: skip
+                        tolerance)  # fmt: skip
             self._law, self._dwell_fit, self.stiffness_ratio = None, {}, 1.0
             return
         # The tangent stiffness at the same force is r^(1/n) times the model's.

@@ -87,21 +87,37 @@ def region_shares(scene, tool: str, x, y, default: str) -> dict[str, np.ndarray]
 def footprint_depth(scene, tool: str, x, y, force, default: str) -> np.ndarray:
     """Static indentations [m] at which the regions under ``tool``'s footprint at skin
     points ``x``, ``y`` [m], each over its share of it (:func:`region_shares`), give
-    ``force`` [N] together (arrays of one shape): the shares' sum of their laws, capped at
-    the thinnest's thickness. One region: its law's depth."""
-    shares = region_shares(scene, tool, x, y, default)
+    ``force`` [N] together (arrays of one shape): :func:`shared_depth`."""
+    return shared_depth(scene, region_shares(scene, tool, x, y, default), force)
+
+
+def shared_depth(scene, shares: dict[str, np.ndarray], force) -> np.ndarray:
+    """Static indentations [m] at which regions sharing a footprint (``shares``, as
+    :func:`region_shares` gives them) give ``force`` [N] together: the shares' sum of their
+    laws, capped at the thickness of the thinnest with a share there. Laws of one exponent
+    n add up to one power law (stiffness the shares' mean); laws of several are solved by
+    bisection."""
     tissues = [(scene.region(name).tissue, w) for name, w in shares.items()]
-    force = np.broadcast_to(np.asarray(force, float), np.broadcast(x, y).shape)
+    force = np.asarray(force, float)
+    shape = np.broadcast(force, *(w for _, w in tissues)).shape
+    force = np.broadcast_to(force, shape)
     if len(tissues) == 1:
         return np.asarray(tissues[0][0].capped_depth(force), float)
+    # the thinnest of the tissues each point has a share in
+    thinnest = np.min([np.where(w > 0.0, t.thickness, np.inf) * np.ones(shape)
+                       for t, w in tissues], axis=0)  # fmt: skip
+    exponents = {t.exponent for t, _ in tissues}
+    if len(exponents) == 1:
+        (n,) = exponents
+        stiffness = sum(w * t.stiffness for t, w in tissues)
+        return np.minimum((force / stiffness) ** (1.0 / n), thinnest)
 
     def total(depth: np.ndarray) -> np.ndarray:
         return sum(w * t.force(depth) for t, w in tissues)
 
-    # bisection: the laws' exponents may differ
-    hi = np.full(force.shape, min(t.thickness for t, _ in tissues))
+    hi = thinnest.copy()
     force = np.minimum(force, total(hi))
-    lo = np.zeros(force.shape)
+    lo = np.zeros(shape)
     for _ in range(48):  # to 1e-16 of the thickness
         mid = 0.5 * (lo + hi)
         below = total(mid) < force
@@ -109,4 +125,4 @@ def footprint_depth(scene, tool: str, x, y, force, default: str) -> np.ndarray:
     return 0.5 * (lo + hi)
 
 
-__all__ = ["FOOTPRINT_RADIUS", "footprint_depth", "region_shares", "sag"]
+__all__ = ["FOOTPRINT_RADIUS", "footprint_depth", "region_shares", "sag", "shared_depth"]
