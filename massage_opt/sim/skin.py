@@ -281,6 +281,11 @@ class SkinSurface(TissueModel):
         self.dt = positive("physics_dt", physics_dt)
         self.n = sum(len(r) for h in self.hands for r in h.radii)  # probes, for the log
         self._factor = {name: 1.0 for name in scene.regions}
+        self._regions = list(scene.regions.values())
+        # (x0, x1), (y0, y1) of every region, each (R,)
+        self._bounds = np.array(
+            [[r.x_range for r in self._regions], [r.y_range for r in self._regions]]
+        ).transpose(0, 2, 1)
         self.offset = np.zeros(3)
         a = len(self.hands)
         self._previous = np.zeros(a)
@@ -355,22 +360,24 @@ class SkinSurface(TissueModel):
         deepest = int(np.argmax(depths))
         if depths[deepest] <= -_NEAR:  # nothing within reach of the skin before the next
             return None
-        names = scene.region_names(pts[:, 0], pts[:, 1])  # first match, as region_at
-        if not names[deepest]:  # off the body: no tissue there
+        region = self._region_at(float(pts[deepest, 0]), float(pts[deepest, 1]))
+        if region is None:  # off the body: no tissue there
             return None
-        region = scene.regions[names[deepest]]
-        exponent = region.tissue.exponent
-        share = np.maximum(depths, 0.0) ** exponent
+        share = np.maximum(depths, 0.0) ** region.tissue.exponent
         if share.sum() <= 0.0:  # not in yet: the whole force at the deepest probe
             share = np.zeros_like(depths)
             share[deepest] = 1.0
         share /= share.sum()
+        loaded = share > 0.0
+        # the regions of the loaded probes only, as indices: Scene.region_names on every
+        # probe near the skin (object arrays of names) was a fifth of this call
+        owners = self._region_index(pts[loaded, 0], pts[loaded, 1])
         # the force's direction: the loaded probes' skin normals, share-weighted (a flat
         # palm in a hollow rests on its rim; the rims' sideways pushes cancel)
         normal = share @ _normals(gx, gy)
         normal /= np.linalg.norm(normal)
         points = []
-        for r in np.unique(owner[share > 0]):
+        for r in np.unique(owner[loaded]):
             w = share[owner == r]
             at = (w @ local[owner == r]) / w.sum()
             points.append((int(links[r]), int(r), float(w.sum()), tuple(at.tolist())))
@@ -378,21 +385,37 @@ class SkinSurface(TissueModel):
         rows = [first] + [r for _, r, _, _ in points if r != first]
         contact = _Contact(first, tuple(local[deepest].tolist()), float(radii[deepest]), points,
                            tuple(normal.tolist()), region.name, region.tissue,
-                           self._laws(names, share, region), rows,
+                           self._laws(owners, share[loaded], region), rows,
                            [int(links[r]) for r in rows])  # fmt: skip
         self._contact[i] = contact
         return contact
 
-    def _laws(self, names: np.ndarray, share: np.ndarray,
+    def _region_at(self, x: float, y: float) -> Region | None:
+        """The region that contains (x, y) [m] (the first, as ``Scene.region_at``), None
+        off the body."""
+        for region in self._regions:
+            if region.contains(x, y):
+                return region
+        return None
+
+    def _region_index(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Index in the scene's regions of the region that contains each point (x, y) [m]
+        (the first, as ``Scene.region_at``; bounds included), -1 off every region."""
+        x, y = x[:, None], y[:, None]
+        (x0, x1), (y0, y1) = self._bounds
+        inside = (x0 <= x) & (x <= x1) & (y0 <= y) & (y <= y1)
+        index = inside.argmax(axis=1)
+        index[~inside.any(axis=1)] = -1
+        return index
+
+    def _laws(self, index: np.ndarray, w: np.ndarray,
               deepest: Region) -> list[tuple[float, str, Tissue]]:  # fmt: skip
         """(share, region name, tissue) of each region under the loaded probes, whose
-        regions are ``names`` ("" off every region) (a region's share: its probes'; a probe
-        off every region meets the deepest's)."""
-        loaded = share > 0.0
-        names = np.where(names[loaded] == "", deepest.name, names[loaded])
-        w = share[loaded]
-        return [(float(w[names == r].sum()), r, region.tissue)
-                for r, region in self.scene.regions.items() if (names == r).any()]  # fmt: skip
+        shares are ``w`` and regions ``index`` (:meth:`_region_index`) (a region's share:
+        its probes'; a probe off every region meets the deepest's)."""
+        index = np.where(index < 0, self._regions.index(deepest), index)
+        return [(float(w[index == r].sum()), region.name, region.tissue)
+                for r, region in enumerate(self._regions) if (index == r).any()]  # fmt: skip
 
     def _apply(self, i: int, hand: HandProbes, contact: _Contact) -> tuple[float, float]:
         """The law at the contact's deepest probe, where the hand is now, applied to each
