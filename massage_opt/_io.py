@@ -113,6 +113,24 @@ def output_error(
     return OutputError(target, problem, hint, errno=code)
 
 
+def cache_folder(folder: str | os.PathLike[str] | None = None) -> Path:
+    """The library's cache folder, created: ``folder`` if given and writable, else
+    ``$MASSAGE_OPT_CACHE``, else ``~/.cache/massage_opt``, else one in the temp folder."""
+    candidates: list[str | os.PathLike[str] | None] = [folder] if folder is not None else []
+    candidates += [os.environ.get("MASSAGE_OPT_CACHE"), Path.home() / ".cache" / "massage_opt"]
+    for c in candidates:
+        if c is None:
+            continue
+        path = Path(c)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            if os.access(path, os.W_OK):
+                return path
+        except OSError:
+            continue
+    return Path(tempfile.gettempdir()) / "massage_opt"
+
+
 def _mkstemp(folder: Path, prefix: str) -> str:
     fd, name = tempfile.mkstemp(dir=folder, prefix=prefix, suffix=".tmp")
     os.close(fd)

@@ -166,6 +166,7 @@ def prepare(
     safety_limits: SafetyLimits | None = None,
     warm_start: Any = None,
     min_distance: float = MIN_DISTANCE,
+    cache: Any = None,
 ) -> Prepared:
     """Plan a technique, retime its cycle, make the session and check them all.
 
@@ -173,7 +174,8 @@ def prepare(
         technique_or_problem: A technique name, a problem file or a :class:`Problem`.
         robot: Default ``load_robot()`` (the Zu7).
         scene: Default ``default_scene(robot)``.
-        solver, knots, accept_nearest, warm_start: See :func:`massage_opt.planner.plan`.
+        solver, knots, accept_nearest, warm_start, cache: See
+            :func:`massage_opt.planner.plan`.
         cycles: Technique cycles in the session (default: :func:`cycles_needed`).
         min_time: Least technique time [s] when ``cycles`` is None.
         min_cycles: Least number of cycles when ``cycles`` is None.
@@ -207,7 +209,7 @@ def prepare(
     # OCP, so that the plan keeps what the session check below demands
     p = plan(problem, robot, scene, solver=solver, accept_nearest=accept_nearest, knots=knots,
              warm_start=warm_start, tool_speed=limits.contact_speed(region),
-             near_distance=limits.near_distance)  # fmt: skip
+             near_distance=limits.near_distance, cache=cache)  # fmt: skip
     check_plan(p, limits, scene, robot)  # rejected at planning time, before it is timed
     cycle = retime(p, robot.limits, method="ruckig")
     full = session_of(cycle, robot, scene, cycles=cycles, min_time=min_time,
@@ -268,7 +270,7 @@ def prepare_station(
         min_distance: Least distance [m] between the arms (planned and checked), and of
             every arm to the table and (its links, not the hand) to the body (checked).
         cycles, min_time, min_cycles, safety_limits: As for :func:`prepare`.
-        options: ``solver``, ``knots``, ``accept_nearest``, ``warm_start``.
+        options: ``solver``, ``knots``, ``accept_nearest``, ``warm_start``, ``cache``.
 
     Raises:
         CollisionError: Two arms, an arm and the table or an arm and the body come closer

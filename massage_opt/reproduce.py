@@ -79,6 +79,7 @@ from massage_opt.pipeline import (
     run_station,
 )
 from massage_opt.pipeline import run as run_prepared
+from massage_opt.planner.cache import PlanCache, resolve_cache
 from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
@@ -377,6 +378,7 @@ def reproduce(
     arms: int = 2,
     jobs: int = 1,
     tissue: str = "patches",
+    cache: Any = None,
 ) -> ReproduceResult:
     """Run the whole pipeline for ``techniques`` and write the results to ``out``.
 
@@ -399,11 +401,16 @@ def reproduce(
             (default) runs them one after the other in this process. The report is the
             same either way: every stage is deterministic.
         tissue: The simulation's tissue model (:data:`massage_opt.sim.world.TISSUE_MODELS`).
+        cache: Where plans are looked up and stored (:func:`massage_opt.planner.plan`'s
+            ``cache``: a :class:`~massage_opt.planner.cache.PlanCache`, a folder, True for
+            the default one); None (default): every technique is planned. The report says
+            which plans came from it (``plans.<technique>.from_cache``).
 
     Raises:
         OutputFolderNotOwned: ``out`` is not empty and no reproduce wrote it.
         InvalidInput: An empty ``techniques``, ``arms`` not 1 or 2, ``jobs`` < 1.
         UnknownName: ``tissue`` is not a tissue model.
+        OutputError: ``cache`` is a folder that cannot be written.
     """
     for name in techniques:
         if name not in TECHNIQUES:
@@ -418,6 +425,7 @@ def reproduce(
         raise UnknownName("tissue model", tissue, TISSUE_MODELS)
     say = progress or (lambda line: log.info("%s", line))
     began = time.perf_counter()
+    cache = resolve_cache(cache)
     # the folder is checked (and claimed) before the minutes of planning and simulation
     folder = prepare_folder(out)
     out = folder.path
@@ -430,7 +438,7 @@ def reproduce(
         )
     try:
         return _run(folder, say, began, quick, techniques, robot, scene, plots, watchdog, arms,
-                    jobs, tissue)  # fmt: skip
+                    jobs, tissue, cache)  # fmt: skip
     except BaseException:
         # failed or interrupted (Ctrl-C): the folder keeps the previous run's files
         folder.abandon()
@@ -450,13 +458,15 @@ def _run(
     arms: int,
     jobs: int,
     tissue: str,
+    cache: PlanCache | None,
 ) -> ReproduceResult:
     """The pipeline of :func:`reproduce`, writing into the folder's staging folder, then
     the commit."""
     out = folder.path
     robot = load_robot() if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
-    options = {"quick": quick, "watchdog": bool(watchdog), "arms": arms, "tissue": tissue}
+    options = {"quick": quick, "watchdog": bool(watchdog), "arms": arms, "tissue": tissue,
+               "cache": cache}  # fmt: skip
     if jobs > 1 and len(techniques) > 1:
         done = _in_processes(techniques, robot, scene, options, jobs, say)
     else:
@@ -525,6 +535,7 @@ def _run(
                 "success": bool(p.success),
                 "solve_time": float(p.solve_time),
                 "total_time": float(p.total_time),
+                "from_cache": done[name].from_cache,
                 "meta": {**p.info.as_dict(), **p.meta},
             }
             for name, p in plans.items()
@@ -582,6 +593,7 @@ class _TechniqueRun:
     corrections: dict[str, Any] | None = None
     plan_scene: Any = None  # the scene the plan was made in (a station arm's own base)
     margin: SafetyMargin | None = None  # judged on the true tissue force
+    from_cache: bool = False  # the plan was the plan cache's
 
 
 def _technique(
@@ -594,6 +606,7 @@ def _technique(
     arms: int,
     tissue: str,
     say: Callable[[str], None],
+    cache: PlanCache | None = None,
 ) -> _TechniqueRun:
     """Plan, simulate and (for the beat) compare the strike corrections of one technique."""
     lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
@@ -605,18 +618,24 @@ def _technique(
     problem = load_problem(name)
     two = arms > 1 and get_technique(name).alternate
     say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
+    hits = 0 if cache is None else cache.hits
     with search_progress(lambda line: say(f"[{name}] {line}")):
         if two:
             station = load_station(arms, robot=robot, scene=scene)
-            ready = prepare_station(problem, station, accept_nearest=True, **lengths)
+            ready = prepare_station(problem, station, accept_nearest=True, cache=cache,
+                                    **lengths)  # fmt: skip
             arm, p = next(iter(ready.plan.plans.items()))
             plan_scene = station.arm(arm).scene
         else:
-            prepared = prepare(problem, robot, scene, accept_nearest=True, **lengths)
+            prepared = prepare(problem, robot, scene, accept_nearest=True, cache=cache,
+                               **lengths)  # fmt: skip
             p, plan_scene = prepared.plan, scene
     times["plan"] = time.perf_counter() - t0
+    from_cache = cache is not None and cache.hits > hits
     say(
-        f"[{name}] planned in {times['plan']:.1f} s: {p.info.used.frequency:.3g} Hz"
+        f"[{name}] planned in {times['plan']:.1f} s"
+        + (" (from the plan cache)" if from_cache else "")
+        + f": {p.info.used.frequency:.3g} Hz"
         + (f" per arm, {ready.rate:.3g} Hz at the station" if two else "")
         + (" (nearest feasible)" if p.info.accepted_nearest else "")
     )
@@ -654,7 +673,7 @@ def _technique(
     margin = safety_margin(run, scene)  # the true tissue force (both hands' on a station)
     say(f"[{name}] {margin}")
     return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene,
-                         margin)  # fmt: skip
+                         margin, from_cache)  # fmt: skip
 
 
 def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any
@@ -710,11 +729,13 @@ def _drain(lines: Any, say: Callable[[str], None]) -> None:
 _COST = {"beat": 4, "push": 3, "press": 2, "vibrate": 2}
 
 
-
-
 def beat_corrections(
-    prepared: Prepared, main: Any = None, *, watchdog: bool = True,
-    say: Callable[[str], None] | None = None, tissue: str = "patches",
+    prepared: Prepared,
+    main: Any = None,
+    *,
+    watchdog: bool = True,
+    say: Callable[[str], None] | None = None,
+    tissue: str = "patches",
 ) -> dict[str, Any]:
     """The beat's strike corrections side by side (``report.json`` ``corrections``): one
     arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:

@@ -5,6 +5,7 @@ once per suite run (at :data:`KNOTS`, enough for every check here; the shipped p
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Iterator, Mapping
 
 import pytest
@@ -15,6 +16,10 @@ from massage_opt.model.station import load_station
 from massage_opt.pipeline import Prepared, prepare, prepare_station, run_station
 from massage_opt.planner import Plan, feasibility
 from massage_opt.problem import load_problem
+
+# every test plans afresh (and the command lines it runs too): a plan from the cache
+# would test the cache, not the planner (tests/test_plan_cache.py tests the cache)
+os.environ["MASSAGE_OPT_PLAN_CACHE"] = "off"
 
 KNOTS = 30
 #: The push's lift-off needs the 20 harmonics of its shipped indentation, 4 knots each

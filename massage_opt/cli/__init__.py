@@ -53,6 +53,23 @@ def add_command(subparsers: argparse._SubParsersAction, name: str) -> argparse.A
                                  parents=[_common()])  # fmt: skip
 
 
+def add_cache_option(parser: argparse.ArgumentParser) -> None:
+    """``--no-cache``: plan every technique afresh instead of taking an identical request's
+    plan from the plan cache (:mod:`massage_opt.planner.cache`). ``plan_cache(args)`` gives
+    the ``cache`` argument of the planners."""
+    parser.add_argument(
+        "--no-cache", action="store_true",
+        help="plan afresh, without the plan cache ($MASSAGE_OPT_PLAN_CACHE, default "
+        "~/.cache/massage_opt/plans; keyed by the request and the library's code)",
+    )  # fmt: skip
+
+
+def plan_cache(args: argparse.Namespace) -> bool:
+    """The planners' ``cache`` argument for a command's ``--no-cache``: True (the default
+    cache, unless ``$MASSAGE_OPT_PLAN_CACHE`` is ``off``) or False."""
+    return not getattr(args, "no_cache", False)
+
+
 def progress_line(line: str) -> None:
     """A progress message: indented, on stderr (stdout keeps the result), at once."""
     print(f"  {line}", file=sys.stderr, flush=True)

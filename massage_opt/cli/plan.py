@@ -16,7 +16,7 @@ from pathlib import Path
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.plots import plot_joints, plot_suffixes
 from massage_opt.analysis.replay import replay_plan
-from massage_opt.cli import add_command, progress_line
+from massage_opt.cli import add_cache_option, add_command, plan_cache, progress_line
 from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
@@ -41,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     parser.add_argument("--cycles", type=int, help="cycles in the trajectory (default: problem)")
     parser.add_argument("--out", required=True, help="output file (.json or .csv)")
+    add_cache_option(parser)
     parser.add_argument(
         "--plot", metavar="OUT.png",
         help="draw each joint's position, velocity, acceleration and jerk over the cycle "
@@ -83,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     n = problem.timing.cycles if args.cycles is None else args.cycles
     with search_progress(progress_line):
         prepared = prepare(problem, robot, scene, solver=args.solver,
-                           accept_nearest=args.accept_nearest or None, cycles=n)  # fmt: skip
+                           accept_nearest=args.accept_nearest or None, cycles=n,
+                           cache=plan_cache(args))  # fmt: skip
     result, info = prepared.plan, prepared.plan.info
     note = ""
     if info.accepted_nearest:

@@ -16,7 +16,7 @@ import sys
 import time
 
 from massage_opt._io import check_output, jsonable
-from massage_opt.cli import add_command
+from massage_opt.cli import add_cache_option, add_command, plan_cache
 from massage_opt.reproduce import (
     DEFAULT_OUT,
     TECHNIQUES,
@@ -52,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="tissue model of the simulation: the PyBullet patch layer (default) or the "
         "analytic skin (faster)",
     )  # fmt: skip
+    add_cache_option(parser)
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument(
         "--no-watchdog", action="store_true",
@@ -79,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         arms=args.arms,
         jobs=jobs,
         tissue=args.tissue,
+        cache=plan_cache(args),
     )
     args.summary = jsonable({
         "out": str(result.out), "score": result.evaluation.score,

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from massage_opt._io import check_output, jsonable
 from massage_opt.analysis.evaluate import evaluate_run
 from massage_opt.analysis.safety import safety_margin
-from massage_opt.cli import add_command, progress_line
+from massage_opt.cli import add_cache_option, add_command, plan_cache, progress_line
 from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
@@ -68,11 +68,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-watchdog", action="store_true",
         help="run without the safety watchdog (default: on, ISO/TS 15066 limits)",
     )  # fmt: skip
+    add_cache_option(parser)
     parser.set_defaults(func=run)
 
 
 def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
-          accept_nearest: bool) -> Trajectory:  # fmt: skip
+          accept_nearest: bool, cache: bool = False) -> Trajectory:  # fmt: skip
     """The session to run from ``source`` (see the module docstring)."""
     path = Path(source)
     if path.suffix.lower() in (".csv", ".json"):
@@ -95,7 +96,7 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
     print(f"planning {problem.name} ...", file=sys.stderr, flush=True)
     with search_progress(progress_line):
         return prepare(problem, robot, scene, accept_nearest=accept_nearest or None,
-                       cycles=cycles).session  # fmt: skip
+                       cycles=cycles, cache=cache).session  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -115,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
                     [make_fault("stiffness_step", 0.0, factor=args.tissue_scale)])  # fmt: skip
     robot = load_robot()
     scene = default_scene(robot)
-    source = _load(args.source, robot, scene, args.cycles, args.accept_nearest)
+    source = _load(args.source, robot, scene, args.cycles, args.accept_nearest,
+                   plan_cache(args))
     from_file = list(source.meta.get("faults", []))  # the problem file's [[faults]]
     if from_file:
         print(f"faults from the problem file: {', '.join(from_file)}", file=sys.stderr)

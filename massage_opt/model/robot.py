@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import logging
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,7 +19,7 @@ from typing import cast
 import numpy as np
 import pinocchio as pin
 
-from massage_opt._io import write_text_atomic
+from massage_opt._io import cache_folder, write_text_atomic
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import FileFormatError, InvalidInput, UnknownName
 from massage_opt.model.assembly import FLANGE_LINK, HAND_URDF, ZU7_MASSAGE_URDF, mount_hand
@@ -253,22 +252,6 @@ def _movable_joints(path: Path) -> tuple[str, ...]:
     return tuple(sorted(names))
 
 
-def _cache_dir(cache_dir: str | os.PathLike[str] | None) -> Path:
-    candidates: list[str | os.PathLike[str] | None] = [cache_dir] if cache_dir is not None else []
-    candidates += [os.environ.get("MASSAGE_OPT_CACHE"), Path.home() / ".cache" / "massage_opt"]
-    for c in candidates:
-        if c is None:
-            continue
-        folder = Path(c)
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            if os.access(folder, os.W_OK):
-                return folder
-        except OSError:
-            continue
-    return Path(tempfile.gettempdir()) / "massage_opt"
-
-
 def _combined_urdf(arm: str, spec: _ArmSpec, cache_dir) -> Path:
     text = mount_hand(
         spec.urdf(),
@@ -277,7 +260,7 @@ def _combined_urdf(arm: str, spec: _ArmSpec, cache_dir) -> Path:
         drop_links=spec.drop_links,
         robot_name=f"{arm}_massage",
     )
-    path = _cache_dir(cache_dir) / f"{arm}_massage.urdf"
+    path = cache_folder(cache_dir) / f"{arm}_massage.urdf"
     if not (path.is_file() and path.read_text(encoding="utf-8") == text):
         write_text_atomic(path, text)
         logger.info("wrote combined URDF %s", path)

@@ -30,6 +30,7 @@ from massage_opt.model.kinematics import frame_placements
 from massage_opt.model.robot import load_robot
 from massage_opt.ocp import OCP, OCPSolution, build_ocp, solve_ocp
 from massage_opt.ocp.template import CycleForce, TemplateSample
+from massage_opt.planner.cache import PlanCache, cached, resolve_cache
 from massage_opt.planner.feasibility import NEAREST_MARGIN, Achievable, find_achievable
 from massage_opt.problem import Problem, load_problem
 from massage_opt.units import SERVO_PERIOD
@@ -245,6 +246,7 @@ def plan(
     warm_start: Any = None,
     tool_speed: float | None = None,
     near_distance: float = 0.05,
+    cache: PlanCache | bool | str | os.PathLike[str] | None = None,
 ) -> Plan:
     """Plan one cycle of a technique: build and solve its OCP; if the template is not met,
     let the feasibility OCPs (:func:`~massage_opt.planner.feasibility.find_achievable`)
@@ -268,19 +270,33 @@ def plan(
         tool_speed: Largest tool speed [m/s] within ``near_distance`` [m] of the skin, a
             constraint of the OCP (the pipeline passes the region's ISO/TS 15066
             transient-contact speed); None: no such bound.
+        cache: A :class:`~massage_opt.planner.cache.PlanCache` (or a folder for one, or
+            True for the default one) to look the plan up in and store it to, keyed by
+            every input above and the library's code; None: plan it.
 
     Raises:
         InfeasibleTechnique: The requested timing/amplitude is infeasible (with the
             achievable values) and ``accept_nearest`` is off.
         SolverFailure: The solver failed on a feasible-looking request.
+        OutputError: ``cache`` is a folder that cannot be written.
     """
-    t0 = time.perf_counter()
     problem = resolve_problem(technique_or_problem)
     if robot is None:
         robot = load_robot()
     if scene is None:
         scene = default_scene(robot)
     accept = problem.accept_nearest if accept_nearest is None else bool(accept_nearest)
+    options: dict[str, Any] = {"solver": solver, "knots": knots, "profile": profile,
+                               "warm_start": warm_start, "tool_speed": tool_speed,
+                               "near_distance": near_distance}  # fmt: skip
+    return cached(resolve_cache(cache), "plan", (problem, robot, scene, accept, options),
+                  lambda: _plan(problem, robot, scene, accept, **options))  # fmt: skip
+
+
+def _plan(problem: Problem, robot: Any, scene: Any, accept: bool, *, solver: str | None,
+          knots: int | None, profile: Any, warm_start: Any, tool_speed: float | None,
+          near_distance: float) -> Plan:  # fmt: skip
+    t0 = time.perf_counter()
     speed: dict[str, Any] = {"tool_speed": tool_speed, "near_distance": near_distance}
     ocp = build_ocp(problem, robot, scene, profile, knots=knots, solver=solver, **speed)
     sol = solve_ocp(ocp, warm_start=warm_start)

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -27,6 +28,7 @@ from massage_opt.errors import InvalidInput, SolverFailure
 from massage_opt.model.collision import MIN_DISTANCE
 from massage_opt.model.station import Arm, Station
 from massage_opt.ocp.pair import PairSolution, couple, cover_distances, pair_covers
+from massage_opt.planner.cache import cached, resolve_cache
 from massage_opt.planner.feasibility import Achievable, find_achievable
 from massage_opt.planner.plan import Plan, plan, plan_from_solution, resolve_problem
 from massage_opt.problem import Problem
@@ -127,14 +129,25 @@ def plan_station(
         station: From :func:`massage_opt.model.station.load_station`.
         min_distance: Least distance between the arms [m] (the pair OCP's constraint).
         options: For :func:`~massage_opt.planner.plan.plan` (``knots``, ``solver``,
-            ``accept_nearest``, ``tool_speed``, ``near_distance``, ``warm_start``).
+            ``accept_nearest``, ``tool_speed``, ``near_distance``, ``warm_start``,
+            ``cache``: the station's plan is cached whole, each arm's too).
 
     Raises:
         InfeasibleTechnique: An arm cannot make its share (with the achievable values).
         SolverFailure: The two-arm OCP did not converge from the single plans.
     """
-    t0 = time.perf_counter()
     problem = resolve_problem(technique_or_problem)
+    cache = resolve_cache(options.pop("cache", None))
+    options = {**options, "cache": cache}
+    inputs = (problem, station, float(min_distance),
+              {k: v for k, v in options.items() if k != "cache"})  # fmt: skip
+    compute = functools.partial(_plan_station, problem, station, float(min_distance), options)
+    return cached(cache, "plan_station", inputs, compute)
+
+
+def _plan_station(problem: Problem, station: Station, min_distance: float,
+                  options: dict[str, Any]) -> StationPlan:  # fmt: skip
+    t0 = time.perf_counter()
     problems = arm_problems(problem, station)
     arms = {name: station.arm(name) for name in problems}
     plans = {name: plan(p, arms[name].robot, arms[name].scene, **options)

@@ -1,0 +1,177 @@
+"""The plan cache: a repeated request is answered from disk with the same plan; any change
+to an input or to the library's code is planned again; a bad entry or folder never breaks
+planning."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import logging
+
+import numpy as np
+import pytest
+
+from massage_opt.cli import main
+from massage_opt.errors import OutputError
+from massage_opt.model.robot import load_robot
+from massage_opt.planner import cache as cache_module
+from massage_opt.planner.cache import PlanCache, default_cache, resolve_cache
+from massage_opt.planner.plan import plan
+from massage_opt.planner.station import plan_station
+from massage_opt.problem import load_problem
+
+KNOTS = 30  # as the suite plans (conftest.KNOTS)
+# the module, which massage_opt.planner.plan (the function) hides
+plan_module = importlib.import_module("massage_opt.planner.plan")
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """plan() with its OCPs replaced by a stand-in that counts the plans made."""
+    calls = []
+
+    def fake(problem, robot, scene, accept, **options):
+        calls.append(problem)
+        return {"plan": len(calls), "knots": problem.solver.knots}
+
+    monkeypatch.setattr(plan_module, "_plan", fake)
+    return calls
+
+
+def test_a_repeated_request_is_the_same_plan_from_disk(tmp_path, robot, scene, monkeypatch):
+    cache = PlanCache(tmp_path)
+    problem = load_problem("push").with_solver(knots=KNOTS)
+    first = plan(problem, robot, scene, cache=cache)
+    assert (cache.hits, cache.misses) == (0, 1)
+    monkeypatch.setattr(plan_module, "_plan", lambda *a, **k: pytest.fail("planned again"))
+    again = plan(problem, robot, scene, cache=cache)
+    assert (cache.hits, cache.misses) == (1, 1)
+    assert again is not first
+    np.testing.assert_array_equal(again.q, first.q)
+    np.testing.assert_array_equal(again.dq, first.dq)
+    np.testing.assert_array_equal(again.t, first.t)
+    assert again.info == first.info
+    # a second cache object on the same folder (another process) finds it too
+    other = PlanCache(tmp_path)
+    np.testing.assert_array_equal(plan(problem, robot, scene, cache=other).q, first.q)
+    assert other.hits == 1
+
+
+def test_every_input_and_the_code_are_in_the_key(tmp_path, robot, scene, counted, monkeypatch):
+    cache = PlanCache(tmp_path)
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    plan(problem, robot, scene, cache=cache)
+    plan(problem, robot, scene, cache=cache)
+    assert len(counted) == 1
+    stiffer = dataclasses.replace(problem.control, correction="none")
+    jerkier = load_robot(jerk=250.0)
+    region = scene.regions["lumbar"]
+    tissue = dataclasses.replace(region.tissue, stiffness=0.5 * region.tissue.stiffness)
+    regions = {**scene.regions, "lumbar": dataclasses.replace(region, tissue=tissue)}
+    softer = dataclasses.replace(scene, regions=regions)
+    changed = [
+        dict(technique_or_problem=problem.with_solver(knots=KNOTS + 2)),
+        dict(technique_or_problem=dataclasses.replace(problem, control=stiffer)),
+        dict(robot=jerkier),
+        dict(scene=softer),
+        dict(solver="fatrop"),
+        dict(tool_speed=0.5),
+        dict(near_distance=0.04),
+        dict(accept_nearest=not problem.accept_nearest),
+    ]
+    for n, change in enumerate(changed, start=2):
+        args = {"technique_or_problem": problem, "robot": robot, "scene": scene, **change}
+        plan(cache=cache, **args)
+        assert len(counted) == n, f"{sorted(change)} did not change the key"
+        plan(cache=cache, **args)
+        assert len(counted) == n, f"{sorted(change)}: the same request planned twice"
+    # the library's code (every file of the package) and the cache's format
+    monkeypatch.setattr(cache_module, "code_fingerprint", lambda: "another version")
+    plan(problem, robot, scene, cache=cache)
+    assert len(counted) == len(changed) + 2
+
+
+def test_an_input_it_cannot_key_is_planned_not_cached(tmp_path, robot, scene, counted):
+    cache = PlanCache(tmp_path)
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    for _ in range(2):
+        plan(problem, robot, scene, profile=object(), cache=cache)
+    assert len(counted) == 2
+    assert not list(tmp_path.rglob("*.pickle"))
+
+
+def test_a_corrupt_entry_is_planned_again_and_replaced(tmp_path, robot, scene, counted, caplog):
+    cache = PlanCache(tmp_path)
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    plan(problem, robot, scene, cache=cache)
+    (entry,) = tmp_path.rglob("*.pickle")
+    entry.write_bytes(entry.read_bytes()[:20])  # truncated, as by a full disk
+    with caplog.at_level(logging.WARNING):
+        assert plan(problem, robot, scene, cache=cache) == {"plan": 2, "knots": KNOTS}
+    assert "ignoring the plan cache entry" in caplog.text
+    assert plan(problem, robot, scene, cache=cache) == {"plan": 2, "knots": KNOTS}  # replaced
+    assert len(counted) == 2
+
+
+def test_an_unwritable_folder_is_an_error_or_a_warning(tmp_path, robot, scene, counted, caplog):
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    with pytest.raises(OutputError, match="not a folder"):
+        resolve_cache(blocker / "plans")
+    # a cache whose folder cannot be written still plans (the entry is lost, and said so)
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    with caplog.at_level(logging.WARNING):
+        assert plan(problem, robot, scene, cache=PlanCache(blocker / "plans")) is not None
+    assert "plan not cached" in caplog.text
+
+
+def test_the_environment_moves_or_disables_the_default_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("MASSAGE_OPT_PLAN_CACHE", "off")
+    assert default_cache() is None
+    assert resolve_cache(True) is None
+    monkeypatch.setenv("MASSAGE_OPT_PLAN_CACHE", str(tmp_path / "plans"))
+    assert resolve_cache(True).folder == tmp_path / "plans"
+    monkeypatch.delenv("MASSAGE_OPT_PLAN_CACHE")
+    monkeypatch.setenv("MASSAGE_OPT_CACHE", str(tmp_path / "cache"))
+    assert default_cache().folder == tmp_path / "cache" / "plans"
+    assert resolve_cache(None) is None and resolve_cache(False) is None
+
+
+def test_a_station_plan_is_cached_whole(tmp_path, station):
+    cache = PlanCache(tmp_path)
+    problem = load_problem("press").with_solver(knots=KNOTS)
+    first = plan_station(problem, station, cache=cache)
+    assert cache.misses == 2  # the station's plan and its working arm's
+    again = plan_station(problem, station, cache=cache)
+    assert cache.hits == 1
+    assert again.plans.keys() == first.plans.keys()
+    for name, p in first.plans.items():
+        np.testing.assert_array_equal(again.plans[name].q, p.q)
+    for name, q in first.parked.items():
+        np.testing.assert_array_equal(again.parked[name], q)
+
+
+class _Planned(Exception):
+    """Stops a command once it has asked for its plan."""
+
+
+@pytest.mark.parametrize("command", ["plan", "simulate", "reproduce"])
+def test_the_command_line_uses_the_cache_unless_told_not_to(tmp_path, monkeypatch, command):
+    """Each planning command hands the planner the default cache, or none with --no-cache."""
+    seen = []
+
+    def asked(*args, cache=None, **kwargs):
+        seen.append(cache)
+        raise _Planned
+
+    target = {"plan": "massage_opt.cli.plan.prepare",
+              "simulate": "massage_opt.cli.simulate.prepare",
+              "reproduce": "massage_opt.cli.reproduce.reproduce"}[command]  # fmt: skip
+    monkeypatch.setattr(target, asked)
+    argv = {"plan": ["plan", "press", "--out", str(tmp_path / "p.json")],
+            "simulate": ["simulate", "press", "--out", str(tmp_path / "r.csv")],
+            "reproduce": ["reproduce", "--out", str(tmp_path / "out")]}[command]  # fmt: skip
+    for extra in ([], ["--no-cache"]):
+        with pytest.raises(_Planned):
+            main(argv + extra)
+    assert seen == [True, False]
