@@ -234,8 +234,9 @@ def _is_legacy_report(path: Path) -> bool:
 class OutputFolder:
     """A folder :func:`prepare_folder` claimed for one run of :func:`reproduce`.
 
-    The run writes into :attr:`staging` (made by :meth:`stage` once the run has its results,
-    so a run killed while planning or simulating leaves nothing there); :meth:`commit` moves
+    The run writes into :attr:`staging` (made by :meth:`stage` before the techniques run:
+    each technique's worker writes its run logs, figures and replay there as soon as it has
+    them); :meth:`commit` moves
     the files into the folder and removes the previous run's files this run did not write;
     :meth:`abandon` (a failed or interrupted run) drops the staging folder and leaves the
     folder as it was.
@@ -340,31 +341,6 @@ def prepare_folder(out: str | os.PathLike[str]) -> OutputFolder:
     return OutputFolder(path, previous, others, fresh=fresh, created=created)
 
 
-def _plot(logs: dict[str, Any], evaluation: Any, out: Path) -> dict[str, Path]:
-    """Fig. 7 layout (``fig7.png``) and one figure per technique (``<name>_force.png``) of
-    the plate channel: each technique phase against real time with its ``f_d``, the expert's
-    Table I band and the evaluation window shaded (its gaps left unshaded, never spliced),
-    the spectrum of that window (:func:`~massage_opt.analysis.plots.run_trace`)."""
-    traces = {name: run_trace(run, name) for name, run in logs.items()}
-    files = {"fig7": out / "fig7.png"}
-    plot_recordings(
-        traces,
-        files["fig7"],
-        reference=EXPERT,
-        title="Simulated robot massage: force (plate) and spectrum",
-    )
-    for name, trace in traces.items():
-        path = out / f"{name}_force.png"
-        plot_recordings(
-            {name: trace},
-            path,
-            reference=EXPERT,
-            title=f"Simulated {name}: force (plate) and spectrum",
-        )
-        files[f"{name}_figure"] = path
-    return files
-
-
 def reproduce(
     out: str | os.PathLike[str] = DEFAULT_OUT,
     *,
@@ -465,8 +441,9 @@ def _run(
     out = folder.path
     robot = load_robot() if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
+    stage = folder.stage()  # each technique writes its own files there as it finishes
     options = {"quick": quick, "watchdog": bool(watchdog), "arms": arms, "tissue": tissue,
-               "cache": cache}  # fmt: skip
+               "cache": cache, "outputs": stage, "plots": plots}  # fmt: skip
     if jobs > 1 and len(techniques) > 1:
         done = _in_processes(techniques, robot, scene, options, jobs, say)
     else:
@@ -482,26 +459,15 @@ def _run(
                     if d.station_run is not None}  # fmt: skip
     corrections = next((d.corrections for d in done.values() if d.corrections), {})
     evaluation = evaluate(logs)
-    stage = folder.stage()
     files: dict[str, Path] = {}
-    for name, run in logs.items():
-        files[f"{name}_run"] = run.to_csv(stage / f"{name}_run.csv")
-    for name, station_run in station_runs.items():
-        for arm, arm_log in station_run.logs.items():
-            files[f"{name}_{arm}_run"] = arm_log.to_csv(stage / f"{name}_{arm}_run.csv")
+    for d in done.values():
+        files.update(d.files)
     if plots:
-        say("writing figures")
-        files.update(_plot(logs, evaluation, stage))
-        for name, station_run in station_runs.items():
-            files[f"{name}_hands"] = _plot_hands(station_run, name, stage / f"{name}_hands.png")
-        for name, d in done.items():
-            files[f"{name}_joints"] = stage / f"{name}_joints.png"
-            plot_joints(d.plan, robot, d.plan_scene, files[f"{name}_joints"])
-        say("writing the 3D replays")
-        for name, run in logs.items():
-            shown = station_runs[name].logs if name in station_runs else run
-            files[f"{name}_replay"] = replay_run(shown, stage / f"{name}_replay.html",
-                                                 robot=robot, scene=scene).path  # fmt: skip
+        say("writing Fig. 7")
+        files["fig7"] = stage / "fig7.png"
+        plot_recordings({name: run_trace(run, name) for name, run in logs.items()},
+                        files["fig7"], reference=EXPERT,
+                        title="Simulated robot massage: force (plate) and spectrum")  # fmt: skip
     table = evaluation.table() + "\n" + safety_summary(safety, watchdog)
     for name, summary in stations.items():
         table += "\n" + station_text(name, summary)
@@ -594,6 +560,7 @@ class _TechniqueRun:
     plan_scene: Any = None  # the scene the plan was made in (a station arm's own base)
     margin: SafetyMargin | None = None  # judged on the true tissue force
     from_cache: bool = False  # the plan was the plan cache's
+    files: dict[str, Path] = field(default_factory=dict)  # what it wrote, by role
 
 
 def _technique(
@@ -607,8 +574,11 @@ def _technique(
     tissue: str,
     say: Callable[[str], None],
     cache: PlanCache | None = None,
+    outputs: Path | None = None,
+    plots: bool = True,
 ) -> _TechniqueRun:
-    """Plan, simulate and (for the beat) compare the strike corrections of one technique."""
+    """Plan, simulate and (for the beat) compare the strike corrections of one technique;
+    write its run logs and (``plots``) its figures and 3D replay into ``outputs``."""
     lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
                                "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
     station_run = summary = None
@@ -672,8 +642,37 @@ def _technique(
         say(f"[{name}] safety watchdog off")
     margin = safety_margin(run, scene)  # the true tissue force (both hands' on a station)
     say(f"[{name}] {margin}")
+    files = {} if outputs is None else _files(name, run, station_run, p, plan_scene, robot,
+                                              scene, outputs, plots, say)  # fmt: skip
     return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene,
-                         margin, from_cache)  # fmt: skip
+                         margin, from_cache, files)  # fmt: skip
+
+
+def _files(name: str, run: Any, station_run: StationRun | None, p: Any, plan_scene: Any,
+           robot: Any, scene: Any, out: Path, plots: bool,
+           say: Callable[[str], None]) -> dict[str, Path]:  # fmt: skip
+    """One technique's files in ``out``, by role: its run log (and each arm's), and with
+    ``plots`` its force figure (the plate channel: the technique phase against real time
+    with its ``f_d``, the expert's Table I band and the evaluation window shaded, and that
+    window's spectrum: :func:`~massage_opt.analysis.plots.run_trace`), its joints against
+    their limits, the two hands' forces (a station) and its 3D replay."""
+    files = {f"{name}_run": run.to_csv(out / f"{name}_run.csv")}
+    for arm, arm_log in (station_run.logs.items() if station_run is not None else ()):
+        files[f"{name}_{arm}_run"] = arm_log.to_csv(out / f"{name}_{arm}_run.csv")
+    if not plots:
+        return files
+    say(f"[{name}] writing its figures and 3D replay")
+    files[f"{name}_figure"] = out / f"{name}_force.png"
+    plot_recordings({name: run_trace(run, name)}, files[f"{name}_figure"], reference=EXPERT,
+                    title=f"Simulated {name}: force (plate) and spectrum")  # fmt: skip
+    if station_run is not None:
+        files[f"{name}_hands"] = _plot_hands(station_run, name, out / f"{name}_hands.png")
+    files[f"{name}_joints"] = out / f"{name}_joints.png"
+    plot_joints(p, robot, plan_scene, files[f"{name}_joints"])
+    shown = station_run.logs if station_run is not None else run
+    files[f"{name}_replay"] = replay_run(shown, out / f"{name}_replay.html", robot=robot,
+                                         scene=scene).path  # fmt: skip
+    return files
 
 
 def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any

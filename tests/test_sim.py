@@ -335,13 +335,18 @@ def test_tiny_reproduce_writes_valid_report(tiny):
 @pytest.mark.xdist_group("tiny-reproduce")
 def test_parallel_reproduce_is_the_sequential_one(tiny, tmp_path):
     """Two techniques in two spawned worker processes: the press's run is, sample for
-    sample, the one this process made (every stage is deterministic), and the workers'
-    progress lines come through."""
+    sample, the one this process made (every stage is deterministic), the workers'
+    progress lines come through, and each worker wrote its technique's files."""
     from massage_opt.reproduce import reproduce
 
     lines: list[str] = []
-    result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"), plots=False,
+    result = reproduce(tmp_path, quick=True, techniques=("press", "vibrate"),
                        progress=lines.append, jobs=2, tissue="surface")  # fmt: skip
+    roles = {role for role in result.files if role.startswith("press_")}
+    assert roles == {role for role in tiny[0].files if role.startswith("press_")}
+    assert roles >= {"press_run", "press_figure", "press_joints", "press_replay"}
+    assert all(result.files[role].is_file() for role in roles)
+    assert "[vibrate] writing its figures and 3D replay" in lines
     assert list(result.logs) == ["press", "vibrate"]
     assert any(line.startswith("[vibrate] simulating") for line in lines)
     here, there = tiny[0].logs["press"], result.logs["press"]
