@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import json
 import logging
 
 import numpy as np
@@ -171,7 +172,23 @@ def test_the_command_line_uses_the_cache_unless_told_not_to(tmp_path, monkeypatc
     argv = {"plan": ["plan", "press", "--out", str(tmp_path / "p.json")],
             "simulate": ["simulate", "press", "--out", str(tmp_path / "r.csv")],
             "reproduce": ["reproduce", "--out", str(tmp_path / "out")]}[command]  # fmt: skip
+    monkeypatch.setenv("MASSAGE_OPT_PLAN_CACHE", str(tmp_path / "plans"))
     for extra in ([], ["--no-cache"]):
         with pytest.raises(_Planned):
             main(argv + extra)
-    assert seen == [True, False]
+    # the default cache (True, or the PlanCache it resolves to), then none
+    assert [bool(c) for c in seen] == [True, False]
+    assert seen[0] is True or seen[0].folder == tmp_path / "plans"
+
+
+def test_a_second_plan_command_says_it_came_from_the_cache(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MASSAGE_OPT_PLAN_CACHE", str(tmp_path / "plans"))
+    argv = ["plan", "push", "--knots", str(KNOTS), "--out", str(tmp_path / "p.json")]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
+    assert main(argv + ["--json"]) == 0
+    again = capsys.readouterr()
+    assert "from the plan cache" not in first
+    assert "from the plan cache: " in again.err  # --json: the messages go to stderr
+    assert json.loads(again.out)["from_cache"] is True
+    assert (tmp_path / "p.json").read_text()  # the plan file is written either way

@@ -21,6 +21,7 @@ from massage_opt.errors import InvalidInput, UnknownTechnique
 from massage_opt.model.body import default_scene
 from massage_opt.model.robot import load_robot
 from massage_opt.pipeline import prepare
+from massage_opt.planner.cache import resolve_cache
 from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import TECHNIQUES, load_problem
 
@@ -82,10 +83,13 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot()
     scene = default_scene(robot)
     n = problem.timing.cycles if args.cycles is None else args.cycles
+    cache = resolve_cache(plan_cache(args))
+    hits = cache.hits if cache is not None else 0
     with search_progress(progress_line):
         prepared = prepare(problem, robot, scene, solver=args.solver,
                            accept_nearest=args.accept_nearest or None, cycles=n,
-                           cache=plan_cache(args))  # fmt: skip
+                           cache=cache)  # fmt: skip
+    from_cache = cache is not None and cache.hits > hits
     result, info = prepared.plan, prepared.plan.info
     note = ""
     if info.accepted_nearest:
@@ -113,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
             traj.to_json(out)
         what = f"trajectory, {len(traj.t)} samples at 8 ms, {n} cycles"
     print(
-        f"{args.technique}: {result.status} ({result.solver}, {result.iterations} it, "
+        f"{args.technique}: {result.status} ("
+        + ("from the plan cache: " if from_cache else "")
+        + f"{result.solver}, {result.iterations} it, "
         f"{result.solve_time * 1e3:.0f} ms), period {result.period:.3f} s, max violation "
         f"{result.max_violation:.2g}{note} -> {out} ({what})"
     )
@@ -134,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         "accepted_nearest": info.accepted_nearest, "requested": info.requested,
         "used": info.used, "time_optimal_period": bound,
         "view": str(view) if view is not None else None, "plot": args.plot,
+        "from_cache": from_cache,
         "units": {"solve_time": "s", "period": "s", "frequency": "Hz", "amplitude": "m",
                   "time_optimal_period": "s"},
     })  # fmt: skip
