@@ -8,6 +8,7 @@ import dataclasses
 import importlib
 import json
 import logging
+import os
 
 import numpy as np
 import pytest
@@ -192,3 +193,21 @@ def test_a_second_plan_command_says_it_came_from_the_cache(tmp_path, monkeypatch
     assert "from the plan cache: " in again.err  # --json: the messages go to stderr
     assert json.loads(again.out)["from_cache"] is True
     assert (tmp_path / "p.json").read_text()  # the plan file is written either way
+
+
+def test_only_the_latest_versions_plans_are_kept(tmp_path, robot, scene, counted):
+    """Every edit of the library is a new version: the plans of all but the most recently
+    used ones are removed when a plan is stored, and nothing else in the folder is."""
+    old = []
+    for n in range(4):  # four older versions, the first the least recently used
+        folder = tmp_path / f"{n:016x}"
+        (folder / "ab").mkdir(parents=True)
+        (folder / "ab" / "entry.pickle").write_bytes(b"old plan")
+        os.utime(folder, (1000.0 + n, 1000.0 + n))
+        old.append(folder)
+    mine = tmp_path / "notes"  # not a version's folder: never touched
+    mine.mkdir()
+    plan(load_problem("press").with_solver(knots=KNOTS), robot, scene, cache=PlanCache(tmp_path))
+    kept = sorted(p.name for p in tmp_path.iterdir())
+    assert kept == sorted([old[2].name, old[3].name, "notes", cache_module._version()])
+    assert cache_module.KEEP_VERSIONS == 3

@@ -14,7 +14,9 @@ SHA-256 of all of these:
 An input it cannot encode exactly (an object of an unknown type) makes the request
 uncacheable: it is planned, not looked up. A corrupt or unreadable entry is planned again
 and replaced. Entries are written atomically (a reader sees the whole entry or none), so
-parallel workers may share a folder.
+parallel workers may share a folder. Each version of the library has its own subfolder;
+the plans of all but the :data:`KEEP_VERSIONS` most recently used versions are removed
+when a plan is stored.
 
 Where: ``$MASSAGE_OPT_PLAN_CACHE`` if set (``off`` disables it), else ``plans/`` in the
 library's cache folder (``$MASSAGE_OPT_CACHE``, else ``~/.cache/massage_opt``). Entries are
@@ -23,6 +25,7 @@ pickles: the folder must be as trusted as the code (it is the user's own).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -30,6 +33,8 @@ import logging
 import os
 import pickle
 import platform
+import re
+import shutil
 import struct
 import sys
 from collections.abc import Callable, Mapping
@@ -45,6 +50,10 @@ logger = logging.getLogger(__name__)
 
 #: The entries' layout; a new one invalidates every entry.
 CACHE_FORMAT = 1
+#: The library versions (code fingerprints) whose plans are kept, this one included: a
+#: developer's every edit makes a new version, and its plans would otherwise pile up.
+KEEP_VERSIONS = 3
+_VERSION_NAME = re.compile(r"[0-9a-f]{16}")
 #: The environment variable that moves (a folder) or disables (``off``) the cache.
 CACHE_VARIABLE = "MASSAGE_OPT_PLAN_CACHE"
 _OFF = {"off", "0", "no", "false", "none"}
@@ -87,15 +96,18 @@ class PlanCache:
         return h.hexdigest()
 
     def path(self, key: str) -> Path:
-        """The file of entry ``key``."""
-        return self.folder / key[:2] / f"{key}.pickle"
+        """The file of entry ``key``: in the folder of this version of the library."""
+        return self.folder / _version() / key[:2] / f"{key}.pickle"
 
     def load(self, key: str) -> Any | None:
         """The entry ``key``, None if absent or unreadable (a corrupt entry is logged)."""
         path = self.path(key)
         try:
             with open(path, "rb") as fh:
-                return pickle.load(fh)
+                value = pickle.load(fh)
+            with contextlib.suppress(OSError):  # a read-only cache still answers
+                os.utime(path.parent.parent)  # this version's folder: used now
+            return value
         except FileNotFoundError:
             return None
         except Exception as exc:  # truncated, from another version, unreadable: plan again
@@ -111,6 +123,26 @@ class PlanCache:
                 pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
         except OSError as exc:
             logger.warning("plan not cached: %s", exc)
+            return
+        self.prune()
+
+    def prune(self) -> list[Path]:
+        """Remove the folders of all but the :data:`KEEP_VERSIONS` most recently used
+        versions of the library (this one always stays); return them. Only folders named
+        as a version (16 hex digits) are touched: anything else in the folder is not the
+        cache's."""
+        current = self.folder / _version()
+        try:
+            versions = [p for p in self.folder.iterdir()
+                        if p.is_dir() and _VERSION_NAME.fullmatch(p.name) and p != current]
+            versions.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+        except OSError:
+            return []
+        removed = versions[KEEP_VERSIONS - 1:]
+        for old in removed:
+            shutil.rmtree(old, ignore_errors=True)
+            logger.info("plan cache: removed the plans of an older version (%s)", old)
+        return removed
 
 
 def default_cache() -> PlanCache | None:
@@ -152,6 +184,12 @@ def cached(cache: PlanCache | None, what: str, inputs: Any, compute: Callable[[]
     value = compute()
     cache.store(key, value)
     return value
+
+
+def _version() -> str:
+    """The name of this library version's folder: its code fingerprint's first 16 hex
+    digits."""
+    return code_fingerprint()[:16]
 
 
 @functools.cache
@@ -219,5 +257,5 @@ def _feed(h: Any, value: Any) -> None:
         raise Uncacheable(f"cannot key a {type(value).__module__}.{type(value).__qualname__}")
 
 
-__all__ = ["CACHE_FORMAT", "CACHE_VARIABLE", "PlanCache", "Uncacheable", "cached",
+__all__ = ["CACHE_FORMAT", "CACHE_VARIABLE", "KEEP_VERSIONS", "PlanCache", "Uncacheable", "cached",
            "code_fingerprint", "default_cache", "resolve_cache"]  # fmt: skip
