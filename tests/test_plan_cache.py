@@ -157,7 +157,7 @@ class _Planned(Exception):
     """Stops a command once it has asked for its plan."""
 
 
-@pytest.mark.parametrize("command", ["plan", "simulate", "reproduce"])
+@pytest.mark.parametrize("command", ["plan", "simulate", "reproduce", "sweep"])
 def test_the_command_line_uses_the_cache_unless_told_not_to(tmp_path, monkeypatch, command):
     """Each planning command hands the planner the default cache, or none with --no-cache."""
     seen = []
@@ -168,11 +168,13 @@ def test_the_command_line_uses_the_cache_unless_told_not_to(tmp_path, monkeypatc
 
     target = {"plan": "massage_opt.cli.plan.prepare",
               "simulate": "massage_opt.cli.simulate.prepare",
-              "reproduce": "massage_opt.cli.reproduce.reproduce"}[command]  # fmt: skip
+              "reproduce": "massage_opt.cli.reproduce.reproduce",
+              "sweep": "massage_opt.cli.sweep.run_sweep"}[command]  # fmt: skip
     monkeypatch.setattr(target, asked)
     argv = {"plan": ["plan", "press", "--out", str(tmp_path / "p.json")],
             "simulate": ["simulate", "press", "--out", str(tmp_path / "r.csv")],
-            "reproduce": ["reproduce", "--out", str(tmp_path / "out")]}[command]  # fmt: skip
+            "reproduce": ["reproduce", "--out", str(tmp_path / "out")],
+            "sweep": ["sweep", "robustness", "--out", str(tmp_path / "s")]}[command]  # fmt: skip
     monkeypatch.setenv("MASSAGE_OPT_PLAN_CACHE", str(tmp_path / "plans"))
     for extra in ([], ["--no-cache"]):
         with pytest.raises(_Planned):
@@ -211,3 +213,31 @@ def test_only_the_latest_versions_plans_are_kept(tmp_path, robot, scene, counted
     kept = sorted(p.name for p in tmp_path.iterdir())
     assert kept == sorted([old[2].name, old[3].name, "notes", cache_module._version()])
     assert cache_module.KEEP_VERSIONS == 3
+
+
+def test_a_sweep_plans_through_the_cache(tmp_path, monkeypatch):
+    """run_sweep hands the cache to its planning, each planning task to plan_session, and
+    a rerun case too."""
+    from massage_opt.sweep import run as sweep_run
+
+    seen = []
+
+    def planning(technique, params, settings, cache=None):
+        seen.append(cache)
+        raise _Planned
+
+    def plans(todo, spec, folder, pool, status, say, given, cache=None):
+        seen.append(cache)
+        raise _Planned
+
+    monkeypatch.setattr(sweep_run, "plan_session", planning)
+    monkeypatch.setattr(sweep_run, "_plans", plans)
+    cache = PlanCache(tmp_path / "plans")
+    with pytest.raises(_Planned):
+        sweep_run.run_sweep("robustness", tmp_path / "a", jobs=1, plots=False, cache=cache)
+    with pytest.raises(_Planned):
+        sweep_run._plan_task("press", {}, {}, cache)
+    spec = sweep_run.load_sweep("robustness")
+    with pytest.raises(_Planned):
+        sweep_run.rerun_case(spec, spec.cases[0].id, cache=cache)
+    assert seen == [cache, cache, cache]

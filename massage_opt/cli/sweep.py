@@ -10,7 +10,7 @@ import sys
 import time
 
 from massage_opt._io import check_output, jsonable
-from massage_opt.cli import add_command, progress_line
+from massage_opt.cli import add_cache_option, add_command, plan_cache, progress_line
 from massage_opt.errors import InvalidInput
 from massage_opt.sweep import load_sweep, rerun_case, run_sweep
 from massage_opt.sweep.case import UNITS
@@ -36,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--log", default=None, metavar="RUN.csv",
                         help="with --case: write the case's run log there")  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     spec = load_sweep(args.spec)  # a bad file fails before anything runs
     if args.case is not None:
         spec.case(args.case)  # an unknown id fails before the planning
-        record = rerun_case(spec, args.case, args.out, args.log)
+        record = rerun_case(spec, args.case, args.out, args.log, cache=plan_cache(args))
         args.summary = jsonable({**record, "units": UNITS})
         for key, value in record.items():
             if value is not None and value != "":
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     engine = "ray" if (args.ray or args.address) else "local"
     print(f"{spec.name}: {len(spec.cases)} cases on {engine}", file=sys.stderr)
     result = run_sweep(spec, args.out, engine=engine, jobs=args.jobs, address=args.address,
-                       plots=not args.no_plots, say=say)  # fmt: skip
+                       plots=not args.no_plots, say=say, cache=plan_cache(args))  # fmt: skip
     print(result.summary.table())
     print(f"{len(result.ran)} cases run, {len(result.resumed)} resumed, on {engine} "
           f"({result.jobs} workers) in {result.wall_time:.0f} s; results in "

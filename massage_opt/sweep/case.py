@@ -59,11 +59,12 @@ def _world() -> tuple[Robot, Scene]:
 
 
 def plan_session(technique: str, plan_params: Mapping[str, Any],
-                 settings: Mapping[str, Any]) -> Trajectory:  # fmt: skip
+                 settings: Mapping[str, Any], cache: Any = None) -> Trajectory:  # fmt: skip
     """The session every case with this technique and these plan parameters runs:
     :func:`massage_opt.pipeline.prepare` of the shipped problem with them changed
     (the nearest feasible motion if the request is not), ``settings['min_time']`` [s] and
-    ``settings['min_cycles']`` of technique.
+    ``settings['min_cycles']`` of technique; the plan looked up in and stored to ``cache``
+    (:func:`massage_opt.planner.plan`'s).
 
     Raises:
         MassageOptError: The request cannot be planned (its message says why).
@@ -76,7 +77,7 @@ def plan_session(technique: str, plan_params: Mapping[str, Any],
     problem = changed(problem, scene, **plan_params)
     ready = prepare(problem, robot, scene, accept_nearest=True,
                     min_time=float(settings["min_time"]),
-                    min_cycles=int(settings["min_cycles"]))  # fmt: skip
+                    min_cycles=int(settings["min_cycles"]), cache=cache)  # fmt: skip
     return ready.session
 
 

@@ -29,6 +29,7 @@ from typing import Any
 
 from massage_opt._io import check_output, jsonable, write_text_atomic
 from massage_opt.errors import MassageOptError, OutputError
+from massage_opt.planner.cache import PlanCache, resolve_cache
 from massage_opt.provenance import provenance
 from massage_opt.sweep.case import COLUMNS, UNITS, plan_session, run_case
 from massage_opt.sweep.engines import make_engine
@@ -78,6 +79,7 @@ def run_sweep(
     plots: bool = True,
     say: Callable[[str], None] | None = None,
     sessions: Mapping[str, Trajectory] | None = None,
+    cache: Any = None,
 ) -> SweepResult:
     """Run (or resume) a sweep into the folder ``out``.
 
@@ -92,6 +94,9 @@ def run_sweep(
         say: Called with a progress line as each plan and case finishes.
         sessions: Sessions you already have, by plan key (``Case.plan_key``): saved to
             ``plans/`` and run as if planned here (e.g. one made in this process).
+        cache: Where the plans of the sessions to plan are looked up and stored
+            (:func:`massage_opt.planner.plan`'s ``cache``; each worker reads and writes
+            the folder, on its own machine under Ray); None: planned.
 
     Raises:
         OutputError: ``out`` cannot be written, or holds something else (another sweep's
@@ -101,6 +106,7 @@ def run_sweep(
     t0 = time.perf_counter()
     spec = spec if isinstance(spec, SweepSpec) else load_sweep(spec)
     say = say or (lambda line: None)
+    cache = resolve_cache(cache)
     folder = _folder(out, spec)
     table = ResultsTable(folder / "results.csv")
     if table.dropped:
@@ -116,7 +122,7 @@ def run_sweep(
     ran: list[str] = []
     with make_engine(engine, **options) as pool:
         if todo:
-            given = _plans(todo, spec, folder, pool, plans, say, sessions or {})
+            given = _plans(todo, spec, folder, pool, plans, say, sessions or {}, cache)
             tasks, skipped = [], []
             for case in todo:
                 session = given.get(case.plan_key)
@@ -142,10 +148,12 @@ def run_sweep(
 
 def rerun_case(spec: SweepSpec | str | os.PathLike[str], case_id: str,
                folder: str | os.PathLike[str] | None = None,
-               log_path: str | os.PathLike[str] | None = None) -> dict[str, Any]:  # fmt: skip
+               log_path: str | os.PathLike[str] | None = None,
+               cache: Any = None) -> dict[str, Any]:  # fmt: skip
     """Run one case of a sweep alone, in this process, and return its record; its plan is
-    read from ``folder/plans`` if the sweep ran there, else planned. A case that cannot
-    run raises its error (nothing is recorded)."""
+    read from ``folder/plans`` if the sweep ran there, else planned (looked up in and
+    stored to ``cache``, as :func:`run_sweep`'s). A case that cannot run raises its error
+    (nothing is recorded)."""
     spec = spec if isinstance(spec, SweepSpec) else load_sweep(spec)
     case = spec.case(case_id)
     if log_path is not None:
@@ -154,23 +162,24 @@ def rerun_case(spec: SweepSpec | str | os.PathLike[str], case_id: str,
     if saved is not None and saved.is_file():
         session = load_trajectory(saved)
     else:
-        session = plan_session(case.technique, case.plan_params, spec.settings)
+        session = plan_session(case.technique, case.plan_params, spec.settings,
+                               resolve_cache(cache))  # fmt: skip
     return run_case(case, session, spec.settings, None if log_path is None else str(log_path),
                     strict=True)  # fmt: skip
 
 
-def _plan_task(technique: str, params: Mapping[str, Any], settings: Mapping[str, Any]
-               ) -> Trajectory | str:  # fmt: skip
+def _plan_task(technique: str, params: Mapping[str, Any], settings: Mapping[str, Any],
+               cache: PlanCache | None = None) -> Trajectory | str:  # fmt: skip
     """:func:`plan_session` in a worker; a request that cannot be planned is its message."""
     try:
-        return plan_session(technique, params, settings)
+        return plan_session(technique, params, settings, cache)
     except MassageOptError as exc:
         return f"{type(exc).__name__}: {exc}"
 
 
 def _plans(todo: list[Case], spec: SweepSpec, folder: Path, pool: Any, status: dict[str, str],
-           say: Callable[[str], None], given: Mapping[str, Trajectory]
-           ) -> dict[str, Trajectory | str]:  # fmt: skip
+           say: Callable[[str], None], given: Mapping[str, Trajectory],
+           cache: PlanCache | None = None) -> dict[str, Trajectory | str]:  # fmt: skip
     """The sessions the cases to run need: loaded from ``plans/``, given, or planned (in
     parallel) and saved there; each is then read back from its file, the one copy every
     case runs."""
@@ -187,7 +196,7 @@ def _plans(todo: list[Case], spec: SweepSpec, folder: Path, pool: Any, status: d
             status.setdefault(key, "loaded")
         else:
             missing.append((key, case))
-    tasks = [(c.technique, c.plan_params, spec.settings) for _, c in missing]
+    tasks = [(c.technique, c.plan_params, spec.settings, cache) for _, c in missing]
     for k, result in pool.map(_plan_task, tasks):
         key, case = missing[k]
         if isinstance(result, str):
