@@ -740,8 +740,9 @@ def beat_corrections(
     arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:
     :func:`~massage_opt.pipeline.compare_corrections`), ``main`` (reproduce's own run of that
     session, single-arm only) reused for its correction. Per correction its Table I cells
-    and the peak-force error of every strike; ``line`` for the table; ``wall_time`` [s]
-    the time this added to the run."""
+    and the peak-force error of every strike; ``line`` for the table (no wall time in it,
+    so that two runs write the same table); ``wall_time`` [s] the time this added to the
+    run (in the progress line and the report)."""
     t0 = time.perf_counter()
     reuse = {main.meta["beat_correction"]: main} if main is not None else None
     runs = compare_corrections(prepared, reuse=reuse, watchdog=watchdog, tissue=tissue)
@@ -752,9 +753,9 @@ def beat_corrections(
         f"{name} {e['score']}/{e['total']} cells, peak-force error (desired - measured) "
         f"mean {e['peak_error']['mean']:+.2f} N, mean |e| {e['peak_error']['mean_abs']:.2f} N "
         f"over {len(e['strikes'])} strikes" for name, e in out.items() if isinstance(e, dict)
-    ) + f"; {out['wall_time']:.0f} s added"  # fmt: skip
+    )  # fmt: skip
     if say is not None:
-        say(out["line"])
+        say(f"{out['line']}; {out['wall_time']:.0f} s added")
     return out
 
 

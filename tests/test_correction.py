@@ -154,3 +154,19 @@ def test_short_beat_with_each_correction_keeps_the_joint_limits(prepared):
             assert turned[stroke.movement2[: len(q)]].max() > 5e-3
         else:
             assert r.summary()["delta_unit"] == "m"
+
+
+def test_the_corrections_line_of_the_table_has_no_wall_time(prepared):
+    """reproduce's table carries the corrections' line: no wall time in it, so that two
+    runs write the same table; the progress line says the time."""
+    from massage_opt.pipeline import session_of
+    from massage_opt.reproduce import beat_corrections
+
+    beat = prepared["beat"]
+    short = dataclasses.replace(beat, session=session_of(beat.cycle, beat.robot, beat.scene,
+                                                         cycles=2))  # fmt: skip
+    lines: list[str] = []
+    out = beat_corrections(short, say=lines.append)
+    assert all(f"{name} " in out["line"] for name in CORRECTIONS)
+    assert "s added" not in out["line"]
+    assert lines == [f"{out['line']}; {out['wall_time']:.0f} s added"]
