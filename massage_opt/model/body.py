@@ -319,18 +319,24 @@ class Scene:
         spans = ", ".join(f"{r.name}: x {r.x_range}, y {r.y_range}" for r in self.regions.values())
         raise InvalidInput("(x, y)", (float(x), float(y)), f"a point in a region ({spans})")
 
+    def region_index(self, x: Any, y: Any) -> np.ndarray:
+        """The index (in :attr:`regions`' order) of the region that contains each world
+        point (x, y) [m] (arrays of one shape), -1 where none does; the first region that
+        contains a point wins (bounds included), as in :meth:`region_at`."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        regions = self.regions.values()
+        (x0, x1), (y0, y1) = (np.array([r.x_range for r in regions]).T,
+                              np.array([r.y_range for r in regions]).T)  # fmt: skip
+        x, y = x[..., None], y[..., None]
+        inside = (x0 <= x) & (x <= x1) & (y0 <= y) & (y <= y1)
+        return np.where(inside.any(axis=-1), inside.argmax(axis=-1), -1)
+
     def region_names(self, x: Any, y: Any, default: str = "") -> np.ndarray:
         """The name of the region that contains each world point (x, y) [m] (arrays of one
-        shape), ``default`` where none does; the first region that contains a point wins,
-        as in :meth:`region_at`."""
-        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        names = np.full(x.shape, default, dtype=object)
-        left = np.ones(x.shape, dtype=bool)
-        for region in self.regions.values():
-            inside = left & region.contains(x, y)
-            names[inside] = region.name
-            left &= ~inside
-        return names
+        shape), ``default`` where none does (:meth:`region_index`)."""
+        names = np.array([*self.regions, default], dtype=object)
+        index = self.region_index(x, y)
+        return names[index.ravel()].reshape(index.shape)  # -1: the last, the default
 
     def region(self, name: str) -> Region:
         """Region by name; :class:`UnknownName` if absent."""

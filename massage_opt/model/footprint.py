@@ -18,6 +18,7 @@ fist's bar, the thumb, the vibration head's sphere) meet the skin at a point: no
 
 from __future__ import annotations
 
+import functools
 from types import MappingProxyType
 
 import numpy as np
@@ -70,18 +71,22 @@ def region_shares(scene, tool: str, x, y, default: str) -> dict[str, np.ndarray]
     disc is taken in the horizontal plane: on this body's slopes its projection differs
     from the tangent disc by a few per cent of its area."""
     x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-    radius = FOOTPRINT_RADIUS.get(tool, 0.0)
-    if radius <= 0.0:
-        du = dv = np.zeros(1)
-        weight = np.ones(1)
-    else:
-        # ring midpoints, each point weighted by its ring's radius: equal areas
-        r = radius * (np.arange(_RINGS) + 0.5) / _RINGS
-        a = 2.0 * np.pi * np.arange(_POINTS) / _POINTS
-        du, dv = (r[:, None] * np.cos(a)).ravel(), (r[:, None] * np.sin(a)).ravel()
-        weight = np.repeat(r, _POINTS) / (r.sum() * _POINTS)
+    du, dv, weight = _disc(FOOTPRINT_RADIUS.get(tool, 0.0))
     names = scene.region_names(x[..., None] + du, y[..., None] + dv, default)
     return {str(n): np.sum(weight * (names == n), axis=-1) for n in set(names.ravel())}
+
+
+@functools.cache
+def _disc(radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample offsets (du, dv) [m] of a disc of ``radius`` [m] and their area weights [-]
+    (the controller asks every period along a stroke): ring midpoints, each point weighted
+    by its ring's radius; one point for a point tool (radius 0)."""
+    if radius <= 0.0:
+        return np.zeros(1), np.zeros(1), np.ones(1)
+    r = radius * (np.arange(_RINGS) + 0.5) / _RINGS
+    a = 2.0 * np.pi * np.arange(_POINTS) / _POINTS
+    du, dv = (r[:, None] * np.cos(a)).ravel(), (r[:, None] * np.sin(a)).ravel()
+    return du, dv, np.repeat(r, _POINTS) / (r.sum() * _POINTS)
 
 
 def footprint_depth(scene, tool: str, x, y, force, default: str) -> np.ndarray:

@@ -41,6 +41,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+import casadi
 import numpy as np
 import pinocchio as pin
 
@@ -196,8 +197,6 @@ def _version() -> str:
 def code_fingerprint() -> str:
     """SHA-256 of every file of the installed package and of the versions of the libraries
     a plan's numbers depend on."""
-    import casadi
-
     h = hashlib.sha256()
     versions = (sys.version, np.__version__, casadi.__version__, pin.__version__,
                 platform.machine())  # fmt: skip

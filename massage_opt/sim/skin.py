@@ -49,6 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from massage_opt._validate import finite_array, positive
+from massage_opt.errors import InvalidInput
 from massage_opt.model.body import Region, Scene, Tissue
 from massage_opt.model.collision import arm_geometry, hand_links
 from massage_opt.sim.tissue import TissueModel
@@ -282,10 +283,6 @@ class SkinSurface(TissueModel):
         self.n = sum(len(r) for h in self.hands for r in h.radii)  # probes, for the log
         self._factor = {name: 1.0 for name in scene.regions}
         self._regions = list(scene.regions.values())
-        # (x0, x1), (y0, y1) of every region, each (R,)
-        self._bounds = np.array(
-            [[r.x_range for r in self._regions], [r.y_range for r in self._regions]]
-        ).transpose(0, 2, 1)
         self.offset = np.zeros(3)
         a = len(self.hands)
         self._previous = np.zeros(a)
@@ -360,8 +357,9 @@ class SkinSurface(TissueModel):
         deepest = int(np.argmax(depths))
         if depths[deepest] <= -_NEAR:  # nothing within reach of the skin before the next
             return None
-        region = self._region_at(float(pts[deepest, 0]), float(pts[deepest, 1]))
-        if region is None:  # off the body: no tissue there
+        try:
+            region = scene.region_at(pts[deepest, 0], pts[deepest, 1])
+        except InvalidInput:  # off the body: no tissue there
             return None
         share = np.maximum(depths, 0.0) ** region.tissue.exponent
         if share.sum() <= 0.0:  # not in yet: the whole force at the deepest probe
@@ -369,9 +367,9 @@ class SkinSurface(TissueModel):
             share[deepest] = 1.0
         share /= share.sum()
         loaded = share > 0.0
-        # the regions of the loaded probes only, as indices: Scene.region_names on every
+        # the regions of the loaded probes only, as indices: naming the region of every
         # probe near the skin (object arrays of names) was a fifth of this call
-        owners = self._region_index(pts[loaded, 0], pts[loaded, 1])
+        owners = scene.region_index(pts[loaded, 0], pts[loaded, 1])
         # the force's direction: the loaded probes' skin normals, share-weighted (a flat
         # palm in a hollow rests on its rim; the rims' sideways pushes cancel)
         normal = share @ _normals(gx, gy)
@@ -390,28 +388,10 @@ class SkinSurface(TissueModel):
         self._contact[i] = contact
         return contact
 
-    def _region_at(self, x: float, y: float) -> Region | None:
-        """The region that contains (x, y) [m] (the first, as ``Scene.region_at``), None
-        off the body."""
-        for region in self._regions:
-            if region.contains(x, y):
-                return region
-        return None
-
-    def _region_index(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Index in the scene's regions of the region that contains each point (x, y) [m]
-        (the first, as ``Scene.region_at``; bounds included), -1 off every region."""
-        x, y = x[:, None], y[:, None]
-        (x0, x1), (y0, y1) = self._bounds
-        inside = (x0 <= x) & (x <= x1) & (y0 <= y) & (y <= y1)
-        index = inside.argmax(axis=1)
-        index[~inside.any(axis=1)] = -1
-        return index
-
     def _laws(self, index: np.ndarray, w: np.ndarray,
               deepest: Region) -> list[tuple[float, str, Tissue]]:  # fmt: skip
         """(share, region name, tissue) of each region under the loaded probes, whose
-        shares are ``w`` and regions ``index`` (:meth:`_region_index`) (a region's share:
+        shares are ``w`` and regions ``index`` (``Scene.region_index``) (a region's share:
         its probes'; a probe off every region meets the deepest's)."""
         index = np.where(index < 0, self._regions.index(deepest), index)
         return [(float(w[index == r].sum()), region.name, region.tissue)
