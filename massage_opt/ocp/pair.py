@@ -263,8 +263,9 @@ def solve_pair_ocp(pair: PairOCP, starts: tuple[OCPSolution, OCPSolution], *,
     independently (:func:`~massage_opt.ocp.solve.check_solution`)."""
     for ocp, start in zip(pair.ocps, starts, strict=True):
         set_initial(ocp, start)
-    values, stats, solve_time = run_solver(pair.opti, "ipopt")
-    sols = tuple(read_solution(ocp, values, stats, solve_time) for ocp in pair.ocps)
+    solved = run_solver(pair.opti, "ipopt")
+    stats, solve_time = solved.stats, solved.solve_time
+    sols = tuple(read_solution(ocp, solved) for ocp in pair.ocps)
     if check:
         for ocp, sol in zip(pair.ocps, sols, strict=True):
             check_solution(ocp, sol)

@@ -50,7 +50,7 @@ class OCPSolution:
             ``{"position": m, "orientation": rad}``.
         min_manipulability: Smallest Yoshikawa manipulability of the tool Jacobian over
             the cycle (distance from singularity) [-].
-        lam_g: Constraint multipliers (for warm starts).
+        lam_g: Constraint multipliers as the solver sees them (for warm starts).
     """
 
     status: str
@@ -109,10 +109,11 @@ def predicted(ocp: OCP, start: OCPSolution, before: np.ndarray) -> OCPSolution:
                    ddq=start.ddq + close(ddq), jerk=start.jerk + jerk)  # fmt: skip
 
 
-def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> None:
+def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> np.ndarray | None:
     """Initial values of ``ocp``'s variables: ``warm_start`` (time-rescaled to the current
-    period, its multipliers kept when they fit), else the IK path of the template with the
-    tool turned ``yaw`` [rad]; a cold start zeroes the multipliers."""
+    period), else the IK path of the template with the tool turned ``yaw`` [rad]. Returns
+    the multipliers to start from: ``warm_start``'s when they fit, else None (zeros; a cold
+    start must not inherit the previous solve's)."""
     opti, N, n = ocp.opti, ocp.knots, ocp.n
     if warm_start is not None:
         q, dq, ddq, jerk = warm_start.q, warm_start.dq, warm_start.ddq, warm_start.jerk
@@ -144,12 +145,10 @@ def set_initial(ocp: OCP, warm_start: OCPSolution | None, yaw: float = 0.0) -> N
         opti.set_initial(ocp.free["h"], ocp.period / N)
     if "amplitude" in ocp.free:
         opti.set_initial(ocp.free["amplitude"], ocp.template.amplitude)
-    lam = None
     if warm_start is not None and warm_start.lam_g is not None:
         if warm_start.lam_g.shape[0] == opti.ng and warm_start.solver == ocp.solver:
-            lam = warm_start.lam_g
-    # a cold start must not inherit the multipliers of the previous solve (Opti keeps them)
-    opti.set_initial(opti.lam_g, lam if lam is not None else np.zeros(opti.ng))
+            return warm_start.lam_g
+    return None
 
 
 def solve_ocp(
@@ -171,9 +170,9 @@ def solve_ocp(
     """
     if solver is not None and solver != ocp._solver_set:
         configure_solver(ocp, solver)
-    set_initial(ocp, warm_start, yaw)
-    values, stats, solve_time = run_solver(ocp.opti, ocp.solver)
-    result = read_solution(ocp, values, stats, solve_time)
+    lam = set_initial(ocp, warm_start, yaw)
+    solved = run_solver(ocp.opti, ocp.solver, lam)
+    result = read_solution(ocp, solved)
     if raise_on_failure and not result.success:
         raise SolverFailure(ocp.solver, result.status, "try more knots, a longer period or "
                             "max_iter")  # fmt: skip
@@ -182,22 +181,52 @@ def solve_ocp(
     return result
 
 
-def run_solver(opti: ca.Opti, solver: str) -> tuple[Any, dict[str, Any], float]:
-    """Solve ``opti`` from its initial values: ``(value function, stats, wall time [s])``;
-    a solver that stops with an error leaves its last iterate (``opti.debug``)."""
+@dataclass
+class SolverRun:
+    """One run of an Opti's solver: ``value`` reads an expression of its variables at the
+    result, ``stats`` are the solver's, ``solve_time`` its wall time [s] and ``lam_g`` its
+    constraint multipliers as the solver sees them (the next warm start's)."""
+
+    value: Any
+    stats: dict[str, Any]
+    solve_time: float
+    lam_g: np.ndarray | None
+
+
+def run_solver(opti: ca.Opti, solver: str, lam_g: np.ndarray | None = None) -> SolverRun:
+    """Solve ``opti`` from its initial values and the multipliers ``lam_g`` (zeros if None);
+    a solver that stops with an error leaves the values it had (``opti.debug``).
+
+    Once Opti has built its solver, the start goes to the solver as arguments: Opti's own
+    ``set_initial(opti.lam_g, ...)`` costs 20-140 ms at these sizes (push to press), as much
+    as a warm solve's iterations."""
+    adv = opti.advanced
+    lam0 = np.zeros(opti.ng) if lam_g is None else lam_g
     t0 = time.perf_counter()
     try:
-        sol = opti.solve_limited()
-        values = sol.value
-    except RuntimeError as exc:  # e.g. a failed step computation: the debug values remain
+        if adv.problem_dirty() or adv.solver_dirty():  # only Opti's solve builds the solver
+            opti.set_initial(opti.lam_g, lam0)
+            opti.solve_limited()
+            lam = np.asarray(opti.value(opti.lam_g)).ravel()
+        else:
+            adv.solve_prepare()
+            arg = adv.arg()
+            arg["lam_g0"] = lam0
+            res = adv.solve_actual(arg)
+            adv.res(res)  # ``advanced`` is a copy of the Opti: it holds the result
+            adv.mark_solved()
+            opti = adv
+            lam = np.asarray(res["lam_g"]).ravel()
+    except RuntimeError as exc:  # e.g. a failed step computation
         logger.info("%s stopped with an error: %s", solver, str(exc).splitlines()[-1])
-        values = opti.debug.value
-    return values, opti.stats(), time.perf_counter() - t0
+        return SolverRun(opti.debug.value, {"return_status": "error", "success": False},
+                         time.perf_counter() - t0, None)  # fmt: skip
+    return SolverRun(opti.value, opti.stats(), time.perf_counter() - t0, lam)
 
 
-def read_solution(ocp: OCP, values: Any, stats: dict[str, Any], solve_time: float) -> OCPSolution:
+def read_solution(ocp: OCP, solved: SolverRun) -> OCPSolution:
     """The :class:`OCPSolution` of ``ocp``'s variables in a solved Opti (unchecked)."""
-    opti = ocp.opti
+    values, stats, solve_time = solved.value, solved.stats, solved.solve_time
     status = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False))
     if ocp.solver == "fatrop" and status == "0":
@@ -218,9 +247,8 @@ def read_solution(ocp: OCP, values: Any, stats: dict[str, Any], solve_time: floa
     Uv = stages[:, nx:]
     try:
         cost = float(values(ocp.cost_expr))
-        lam = np.asarray(values(opti.lam_g)).ravel()
     except RuntimeError:
-        cost, lam = float("nan"), None
+        cost = float("nan")
     result = OCPSolution(
         status=status,
         success=success,
@@ -236,7 +264,7 @@ def read_solution(ocp: OCP, values: Any, stats: dict[str, Any], solve_time: floa
         jerk=Uv.reshape(N, n),
         period=ocp.period,
         amplitude=ocp.template.amplitude,
-        lam_g=lam,
+        lam_g=solved.lam_g,
     )
     logger.info(
         "%s %s: %s in %d it, %.1f ms, sigma %.3f", ocp.problem.technique, ocp.solver,
@@ -306,9 +334,5 @@ def check_solution(ocp: OCP, sol: OCPSolution, refine: int = 8) -> dict[str, flo
     return violations
 
 
-def _values(x: Any) -> Any:  # pragma: no cover - kept for symmetry with casadi API
-    return ca.DM(x)
-
-
-__all__ = ["OCPSolution", "check_solution", "predicted", "read_solution", "run_solver",
-           "sample_solution", "set_initial", "solve_ocp"]  # fmt: skip
+__all__ = ["OCPSolution", "SolverRun", "check_solution", "predicted", "read_solution",
+           "run_solver", "sample_solution", "set_initial", "solve_ocp"]  # fmt: skip
