@@ -1,5 +1,6 @@
 """Replanning on a built OCP (planner.replan.Replanner): a warm replan is the plan a fresh
-OCP gives for the same request, whatever was planned before it; bad requests are errors."""
+OCP gives for the same request, whatever was planned before it, in fewer iterations than a
+cold solve of that request (the solvers' warm flavour); bad requests are errors."""
 
 from __future__ import annotations
 
@@ -57,6 +58,22 @@ def test_push_replan_follows_the_period_and_stroke(push, robot, scene):
     # and back: the first request again, warm from the changed one
     again = push.plan(period=1.0 / 0.36, amplitude=0.10)
     _same(again, plan(push.problem, robot, scene, knots=KNOTS))
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_a_warm_replan_takes_fewer_iterations_than_a_cold_solve(robot, scene, solver):
+    """The Replanner's solver is tuned for starts from the last solution (the barrier and
+    the bounds' push, ocp.solvers): a changed request converges to the cold solve's optimum
+    (cost within 1 %: fatrop stops at a looser tolerance) in fewer iterations."""
+    replanner = Replanner(load_problem("push").with_solver(knots=KNOTS), robot, scene,
+                          solver=solver)  # fmt: skip
+    replanner.plan()
+    warm = replanner.plan(period=3.2)
+    fresh = plan(replanner.problem, robot, scene, solver, knots=KNOTS)
+    assert replanner.fallbacks == 0 and warm.solution.template_met
+    assert warm.solution.max_violation <= 1e-6, warm.solution.violations
+    assert warm.solution.cost == pytest.approx(fresh.solution.cost, rel=1e-2)
+    assert warm.solution.iterations < fresh.solution.iterations
 
 
 def test_bad_requests_are_errors(press):

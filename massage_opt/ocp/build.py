@@ -220,9 +220,10 @@ class OCP:
         self.template = Template(self.problem, self.scene, tpl.profile, period, amplitude,
                                  tpl.knots)  # fmt: skip
 
-    def set_solver(self, solver: str) -> None:
-        """Choose ``"ipopt"`` or ``"fatrop"`` (options from the problem's solver settings)."""
-        configure_solver(self, solver)
+    def set_solver(self, solver: str, *, warm: bool = False) -> None:
+        """Choose ``"ipopt"`` or ``"fatrop"`` (options from the problem's solver settings;
+        ``warm``: tuned for solves from the last solution, :mod:`massage_opt.ocp.solvers`)."""
+        configure_solver(self, solver, warm=warm)
 
 
 class _StageBatch:

@@ -112,6 +112,7 @@ class Replanner:
         self._speed = {"tool_speed": tool_speed, "near_distance": near_distance}
         self.ocp = build_ocp(self.problem, self.robot, self.scene, knots=knots, solver=solver,
                              **self._speed)  # fmt: skip
+        self.ocp.set_solver(self.ocp.solver, warm=True)  # its solver is built at the first solve
         self.last: OCPSolution | None = None
         self.solves = 0
         self.fallbacks = 0
