@@ -133,7 +133,9 @@ class SphereCover:
         out = np.empty((len(qs), len(self._local), 3))
         for j, f in enumerate(frames):
             rows = self._rows[f]
-            out[:, rows] = (np.einsum("kab,mb->kma", world[:, j, :3, :3], self._local[rows])
+            # local (m, 3) @ R^T (K, 3, 3) -> (K, m, 3): a stacked product (einsum's path
+            # took a third of a replan's check)
+            out[:, rows] = (self._local[rows] @ world[:, j, :3, :3].transpose(0, 2, 1)
                             + world[:, j, None, :3, 3])  # fmt: skip
         return out
 

@@ -126,6 +126,7 @@ class OCP:
     #: X_0, U_0, X_1, ..., X_N as one vector: set and read in one call each (an Opti call
     #: per variable costs about 0.5 ms, 0.2 s a solve at 200 knots)
     decision: Any = field(default=None, repr=False)
+    _at_knots: tuple[Any, Any] = field(default=(None, None), repr=False)
 
     def __post_init__(self) -> None:
         if self.decision is None:
@@ -147,6 +148,13 @@ class OCP:
         """Knot times t_0..t_N [s] (t_N = period)."""
         return np.linspace(0.0, self.period, self.knots + 1)
 
+    def template_at_knots(self) -> Any:
+        """The current template sampled at t_0..t_{N-1}, computed once per template (a
+        replan reads it three times: the parameters, and the last and the new plan's start)."""
+        if self._at_knots[0] is not self.template:
+            self._at_knots = (self.template, self.template.sample(self.knot_times()[:-1]))
+        return self._at_knots[1]
+
     def set_template(self, period: float | None = None, amplitude: float | None = None) -> None:
         """Change the cycle period [s] and/or amplitude [m] (the OCP's parameters)."""
         tpl = self.template
@@ -161,8 +169,7 @@ class OCP:
         self._write_parameters()
 
     def _write_parameters(self) -> None:
-        ts = self.knot_times()[:-1]
-        sample = self.template.sample(ts)
+        sample = self.template_at_knots()
         values = {
             # the fit penalizes the template slack; a feasibility OCP, or a fit whose
             # request is known to be feasible, holds it (sigma <= 1)

@@ -97,7 +97,7 @@ def predicted(ocp: OCP, start: OCPSolution, before: np.ndarray) -> OCPSolution:
     N, n = ocp.knots, ocp.n
     if len(start.q) != N + 1 or abs(start.period - ocp.period) > 1e-12:
         return start  # set_initial rescales another period's path itself
-    after = ocp.template.sample(ocp.knot_times()[:-1]).position
+    after = ocp.template_at_knots().position
     to_base = ocp.scene.robot_base.rotation.T
     shift = np.zeros((N, n))
     for k in range(N):

@@ -135,7 +135,7 @@ class Replanner:
         t0 = time.perf_counter()
         problem = self.request(**changes)
         ocp = self.ocp
-        before = ocp.template.sample(ocp.knot_times()[:-1]).position
+        before = ocp.template_at_knots().position
         ocp.retarget(problem)
         warm = self.last is not None
         start = predicted(ocp, self.last, before) if warm else None
