@@ -13,11 +13,12 @@ import json
 import math
 from types import SimpleNamespace
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from massage_opt.errors import InfeasibleTechnique, UnknownName
+from massage_opt.errors import InfeasibleTechnique, SolverFailure, UnknownName
 from massage_opt.model.footprint import region_shares
 from massage_opt.model.kinematics import frame_pose
 from massage_opt.model.spheres import SphereCover
@@ -165,6 +166,29 @@ def test_fatrop_and_warm_start(robot, scene):
     again = solve_ocp(ocp, solver="ipopt")
     assert again.iterations == ref.iterations and again.status == ref.status
     np.testing.assert_allclose(again.q, ref.q, atol=1e-9)
+
+
+def test_a_solve_that_stops_with_an_error_is_an_unsuccessful_solution(robot, scene,
+                                                                      monkeypatch):  # fmt: skip
+    """A solve that CasADi stops with an error (a failed step computation, say: raised here)
+    gives an unsuccessful solution whose status says why, or SolverFailure when asked to
+    raise, not a crash while reading it; the OCP solves again afterwards."""
+    ocp = build_ocp(load_problem("push"), robot, scene, knots=30)
+    ref = solve_ocp(ocp)  # Opti builds the solver; later solves go to it directly
+
+    def fails(self, arg):
+        raise RuntimeError("Error in Opti::solve_actual\nthe step computation failed")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(ca.OptiAdvanced, "solve_actual", fails)
+        bad = solve_ocp(ocp, warm_start=ref, check=False)
+        assert not bad.success and bad.lam_g is None
+        assert bad.status == "error: the step computation failed"
+        with pytest.raises(SolverFailure, match="step computation"):
+            solve_ocp(ocp, warm_start=ref, check=False, raise_on_failure=True)
+    again = solve_ocp(ocp, warm_start=ref)
+    assert again.success and again.template_met
+    np.testing.assert_allclose(again.q, ref.q, atol=1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -195,7 +195,7 @@ class SolverRun:
 
 def run_solver(opti: ca.Opti, solver: str, lam_g: np.ndarray | None = None) -> SolverRun:
     """Solve ``opti`` from its initial values and the multipliers ``lam_g`` (zeros if None);
-    a solver that stops with an error leaves the values it had (``opti.debug``).
+    a solver that stops with an error leaves the start (its status says why).
 
     Once Opti has built its solver, the start goes to the solver as arguments: Opti's own
     ``set_initial(opti.lam_g, ...)`` costs 20-140 ms at these sizes (push to press), as much
@@ -217,9 +217,12 @@ def run_solver(opti: ca.Opti, solver: str, lam_g: np.ndarray | None = None) -> S
             adv.mark_solved()
             opti = adv
             lam = np.asarray(res["lam_g"]).ravel()
-    except RuntimeError as exc:  # e.g. a failed step computation
-        logger.info("%s stopped with an error: %s", solver, str(exc).splitlines()[-1])
-        return SolverRun(opti.debug.value, {"return_status": "error", "success": False},
+    except RuntimeError as exc:  # e.g. a failed step computation, a NaN parameter
+        reason = str(exc).strip().splitlines()[-1]
+        logger.info("%s stopped with an error: %s", solver, reason)
+        start = opti.initial()
+        return SolverRun(lambda expr: opti.value(expr, start),
+                         {"return_status": f"error: {reason}", "success": False},
                          time.perf_counter() - t0, None)  # fmt: skip
     return SolverRun(opti.value, opti.stats(), time.perf_counter() - t0, lam)
 
