@@ -24,6 +24,7 @@ from massage_opt.model.kinematics import frame_pose
 from massage_opt.model.spheres import SphereCover
 from massage_opt.ocp import build_ocp, check_solution, solve_ocp
 from massage_opt.ocp.constraints import LinkClearance
+from massage_opt.ocp.solve import predicted
 from massage_opt.ocp.template import Template
 from massage_opt.pipeline import prepare
 from massage_opt.planner import load_plan, plan
@@ -167,6 +168,31 @@ def test_fatrop_and_warm_start(robot, scene):
     assert again.iterations == ref.iterations and again.status == ref.status
     np.testing.assert_allclose(again.q, ref.q, atol=1e-9)
 
+
+def test_a_retargeted_warm_start_meets_the_dynamics(robot, scene):
+    """The warm start moved onto a new force level's template (ocp.solve.predicted) is a
+    state the OCP's integrator produces: piecewise-constant jerk, q, dq and ddq continuous
+    and periodic at every knot (the shifts' periodic cubic spline), on the new template."""
+    problem = load_problem("press")
+    ocp = build_ocp(problem, robot, scene, knots=40)
+    sol = solve_ocp(ocp, check=False)
+    before = ocp.template_at_knots().position
+    ocp.retarget(dataclasses.replace(problem, force=dataclasses.replace(problem.force,
+                                                                        peak=30.0)))
+    start = predicted(ocp, sol, before)
+    h = ocp.period / ocp.knots
+    q, dq, ddq, u = start.q, start.dq, start.ddq, start.jerk
+    np.testing.assert_allclose(q[1:], q[:-1] + h * dq[:-1] + h**2 / 2 * ddq[:-1]
+                               + h**3 / 6 * u, atol=1e-10)  # fmt: skip
+    np.testing.assert_allclose(dq[1:], dq[:-1] + h * ddq[:-1] + h**2 / 2 * u, atol=1e-9)
+    np.testing.assert_allclose(ddq[1:], ddq[:-1] + h * u, atol=1e-8)
+    moved = np.abs(start.q - sol.q).max()
+    assert moved > 1e-4  # a 12 N lower peak moves the path
+    after = ocp.template_at_knots().position
+    base = ocp.scene.robot_base
+    tool = [base.act(frame_pose(robot, qk, problem.tool).translation) for qk in q[:-1]]
+    off = np.linalg.norm(np.array(tool) - after, axis=1).max()
+    assert off < 0.1 * np.linalg.norm(after - before, axis=1).max()  # on the new template
 
 def test_a_solve_that_stops_with_an_error_is_an_unsuccessful_solution(robot, scene,
                                                                       monkeypatch):  # fmt: skip

@@ -10,6 +10,7 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from massage_opt.errors import SolverFailure
 from massage_opt.model.geometry import ToolOnBody
@@ -86,14 +87,25 @@ def _state_guess(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.nd
     return dq, ddq, (np.roll(ddq, -1, axis=0) - ddq) / h
 
 
+def _spline_state(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Velocity and acceleration at the knots and jerk per interval of the periodic cubic
+    spline through a periodic path (N, n) at knot interval ``h`` [s]: piecewise constant
+    jerk with continuous position, velocity and acceleration, the OCP's own integrator, so
+    the state it gives meets the dynamics exactly."""
+    t = np.arange(len(q) + 1) * h
+    spline = CubicSpline(t, np.vstack([q, q[:1]]), bc_type="periodic")
+    return spline(t[:-1], 1), spline(t[:-1], 2), 6.0 * spline.c[0]
+
+
 def predicted(ocp: OCP, start: OCPSolution, before: np.ndarray) -> OCPSolution:
     """``start`` moved to ``ocp``'s template: each knot's joints shifted by the
     differential IK of the tool position's change from ``before`` (the template's knot
     positions (N, 3) [m, world] that ``start`` solved) to the current template's, their
-    derivatives by the shift's own (periodic finite differences); the multipliers kept. A
-    warm start from another request then starts on the new template instead of a force
-    level's few millimetres off it (the press between peaks of 35 and 42 N: 17-25
-    iterations without, 9-19 with)."""
+    derivatives by the periodic cubic spline through the shifts (so the start still meets
+    the dynamics); the multipliers kept. A warm start from another request then starts on
+    the new template instead of a force level's few millimetres off it (the press between
+    peaks of 35 and 42 N on IPOPT: 17-25 iterations without, 9-19 with; on fatrop, 10-11
+    with the shifts' finite differences, 8-9 with the spline)."""
     N, n = ocp.knots, ocp.n
     if len(start.q) != N + 1 or abs(start.period - ocp.period) > 1e-12:
         return start  # set_initial rescales another period's path itself
@@ -103,7 +115,7 @@ def predicted(ocp: OCP, start: OCPSolution, before: np.ndarray) -> OCPSolution:
     for k in range(N):
         jac = frame_jacobian(ocp.robot, start.q[k], ocp.problem.tool)[:3]
         shift[k] = np.linalg.lstsq(jac, to_base @ (after[k] - before[k]), rcond=None)[0]
-    dq, ddq, jerk = _state_guess(shift, ocp.period / N)
+    dq, ddq, jerk = _spline_state(shift, ocp.period / N)
     close = lambda a: np.vstack([a, a[:1]])  # noqa: E731 - the periodic end knot
     return replace(start, q=start.q + close(shift), dq=start.dq + close(dq),
                    ddq=start.ddq + close(ddq), jerk=start.jerk + jerk)  # fmt: skip
