@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+import ruckig
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from massage_opt.control.controller import correction_room
@@ -33,6 +34,7 @@ from massage_opt.timing.trajectory import Trajectory, load_trajectory, validate_
 
 TOL = 1e-6
 PERIOD = 0.008
+RUCKIG_PRECISION = 1e-8  # [rad], [rad/s]: the precision of Ruckig's profiles
 # no shrinking phase: a failure is reported as drawn, so a failing run stays short
 SETTINGS = settings(
     max_examples=25,
@@ -318,6 +320,11 @@ def test_ruckig_plan_duration_rescales_time():
 
 @SETTINGS
 @given(limits_and_path(), st.integers(0, 2**31 - 1))
+@example(case=(JointLimits(lower=np.full(3, -10.0), upper=np.full(3, 10.0),
+                           velocity=np.array([2.67730959, 1.90828406, 1.0450996]),
+                           acceleration=np.array([12.0, 2.0, 19.71672499]),
+                           jerk=np.array([360.80231662, 52.70473722, 28.94])), None),
+         seed=8990350)  # stops 8.5e-9 rad short of the target, Finished  # fmt: skip
 def test_online_filter_keeps_streamed_commands_within_limits(case, seed):
     limits, _ = case
     rng = np.random.default_rng(seed)
@@ -341,11 +348,14 @@ def test_online_filter_keeps_streamed_commands_within_limits(case, seed):
         joint_names=limits.names,
     )
     assert traj.check(limits, tol=TOL).ok
-    for _ in range(2000):  # a fixed target is reached exactly
+    # a fixed target is reached to Ruckig's position precision (its profiles' p_precision,
+    # 1e-8: one drawn case stopped 8.5e-9 short, reported Finished)
+    for _ in range(2000):
         state = filt.step(target)
-        if np.allclose(state.q, target, atol=1e-12, rtol=0):
+        if filt.last_result == ruckig.Result.Finished:
             break
-    np.testing.assert_allclose(state.q, target, atol=1e-12)
+    np.testing.assert_allclose(state.q, target, rtol=0, atol=RUCKIG_PRECISION)
+    np.testing.assert_allclose(state.dq, 0.0, atol=RUCKIG_PRECISION)
 
 
 def test_online_filter_takes_new_limits_and_keeps_within_them():
