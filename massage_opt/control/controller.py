@@ -966,14 +966,25 @@ class CorrectionRoom:
     span: float
     names: tuple[str, ...]
 
+    def __post_init__(self) -> None:
+        # every sample's limits checked at once (the least room is positive only if every
+        # sample's is), so at() builds them unchecked
+        rows = np.stack([self.velocity, self.acceleration, self.jerk])
+        if not np.isfinite(rows).all():
+            raise InvalidInput("room", "non-finite limits", "finite joint limits")
+        object.__setattr__(self, "_whole", self._limits(self.velocity.min(axis=0),
+                                                        self.acceleration.min(axis=0),
+                                                        self.jerk.min(axis=0)))  # fmt: skip
+
     def at(self, k: int) -> JointLimits:
         """The correction's limits at sample ``k``."""
-        return self._limits(self.velocity[k], self.acceleration[k], self.jerk[k])
+        whole = self._whole
+        return JointLimits.derived(whole.lower, whole.upper, self.velocity[k],
+                                   self.acceleration[k], self.jerk[k], whole.names)  # fmt: skip
 
     def whole(self) -> JointLimits:
         """The least room over the session: limits that hold at every sample."""
-        return self._limits(self.velocity.min(axis=0), self.acceleration.min(axis=0),
-                            self.jerk.min(axis=0))  # fmt: skip
+        return self._whole
 
     def _limits(self, velocity: np.ndarray, acceleration: np.ndarray,
                 jerk: np.ndarray) -> JointLimits:  # fmt: skip

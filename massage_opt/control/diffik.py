@@ -20,11 +20,15 @@ squares to convergence: the protective stop's retract pose
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from massage_opt._validate import finite_array, positive
 from massage_opt.model.kinematics import frame_id
+
+_EYE6 = np.eye(6)
 
 
 class OffsetIK:
@@ -93,16 +97,16 @@ class OffsetIK:
             target.translation = pivot + turn @ (target.translation - pivot)
         target.translation = target.translation + offset
         q = q_ref + self.correction
-        pin.framesForwardKinematics(model, data, q)
-        cur = data.oMf[fid]
-        err = np.concatenate(
-            [target.translation - cur.translation, pin.log3(target.rotation @ cur.rotation.T)]
-        )
-        self.last_error = float(np.linalg.norm(err))
-        self.last_position_error = float(np.linalg.norm(err[:3]))
-        self.last_rotation_error = float(np.linalg.norm(err[3:]))
+        # the Jacobian's kinematics place the frame too (data.oMf[fid]): no second pass
         J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        JJt = J @ J.T + self.damping**2 * np.eye(6)
+        cur = data.oMf[fid]
+        position = target.translation - cur.translation
+        rotation = pin.log3(target.rotation @ cur.rotation.T)
+        err = np.concatenate([position, rotation])
+        self.last_error = math.sqrt(float(err @ err))
+        self.last_position_error = math.sqrt(float(position @ position))
+        self.last_rotation_error = math.sqrt(float(rotation @ rotation))
+        JJt = J @ J.T + self.damping**2 * _EYE6
         dq = J.T @ np.linalg.solve(JJt, err)
         correction = self.correction + dq
         if self.max_correction is not None:

@@ -50,6 +50,7 @@ _BUMPS = (
     (0.040, 0.66, 0.10),
 )
 _BUMP_ARRAYS = tuple(np.array(c) for c in zip(*_BUMPS, strict=True))  # a, centres, widths
+_ONES = np.ones(len(_BUMPS))
 _LATERAL_CURVATURE = 0.6  # h falls by c * y^2 across the body [1/m]
 _HALF_WIDTH = 0.20  # half-width of the torso [m]
 _BODY_X = (0.0, 0.80)  # extent of the modelled surface along the spine [m]
@@ -291,10 +292,11 @@ class Scene:
                 dx += bump * u * (-2.0 / w)
             return z, dx, -2.0 * _LATERAL_CURVATURE * y
         a, c, w = _BUMP_ARRAYS
-        u = (x[..., None] - c) / w
+        u = np.subtract.outer(x, c) / w
         bumps = a * np.exp(-u * u)
-        z = self.table_height + _BASE_HEIGHT - _LATERAL_CURVATURE * y * y + bumps.sum(axis=-1)
-        return z, (bumps * u * (-2.0 / w)).sum(axis=-1), -2.0 * _LATERAL_CURVATURE * y
+        # sums over the few bumps as products: a reduction along a short last axis costs more
+        z = self.table_height + _BASE_HEIGHT - _LATERAL_CURVATURE * y * y + bumps @ _ONES
+        return z, (bumps * u) @ (-2.0 / w), -2.0 * _LATERAL_CURVATURE * y
 
     def surface_normal(self, x: Any, y: Any) -> np.ndarray:
         """Outward (upward) unit normal (3,) of the skin at (x, y) [m]; for arrays of

@@ -57,6 +57,20 @@ class JointLimits:
             raise InvalidInput("names", names, f"{n} joint names")
         object.__setattr__(self, "names", names)
 
+    @classmethod
+    def derived(cls, lower: np.ndarray, upper: np.ndarray, velocity: np.ndarray,
+                acceleration: np.ndarray, jerk: np.ndarray,
+                names: tuple[str, ...]) -> JointLimits:  # fmt: skip
+        """Limits computed from checked ones, not checked again: float arrays (n,) already
+        finite, positive and ordered, and ``names`` of n joints. A controller derives its
+        correction's limits every control period, where the check cost half as much as
+        the rest of the filter's step."""
+        limits = object.__new__(cls)
+        for name, row in zip(_ARRAYS, (lower, upper, velocity, acceleration, jerk), strict=True):
+            object.__setattr__(limits, name, row)
+        object.__setattr__(limits, "names", names)
+        return limits
+
     @property
     def n(self) -> int:
         """Number of joints."""

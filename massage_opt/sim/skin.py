@@ -227,11 +227,6 @@ def hand_probes(arm) -> HandProbes:
                       np.array(axes), np.array(radius), np.array(facing))  # fmt: skip
 
 
-def _normals(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
-    """The skin's upward normals (P, 3), unnormalized, from its gradient (dz/dx, dz/dy)."""
-    return np.column_stack([-gx, -gy, np.ones_like(gx)])
-
-
 def _transform(frame, point) -> list[float]:
     """World point of ``point`` (3 floats, in a link's frame) for the link's PyBullet state
     ``frame`` (position, row-major rotation matrix of 9 floats)."""
@@ -239,6 +234,49 @@ def _transform(frame, point) -> list[float]:
     x, y, z = point
     return [px + r[0] * x + r[1] * y + r[2] * z, py + r[3] * x + r[4] * y + r[5] * z,
             pz + r[6] * x + r[7] * y + r[8] * z]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """One hand's parts for the near-skin screen, in their links' frames: the centres,
+    both half axes and the face normals stacked (4 G, 3), the link row of each (4 G,),
+    and which parts are rounded (G,)."""
+
+    vectors: np.ndarray
+    rows: np.ndarray
+    rounded: np.ndarray
+
+    @classmethod
+    def of(cls, hand: HandProbes, row: np.ndarray) -> _Parts:
+        vectors = np.concatenate([hand.centres, hand.axes[:, 0], hand.axes[:, 1], hand.facing])
+        return cls(vectors, np.tile(row, 4), hand.radius > 0)
+
+
+def _frames(p, states, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Link origins (L, 3) [m] relative to the skin's ``offset`` and the links' rotations
+    side by side, transposed (3, 3 L), from PyBullet link ``states``."""
+    pos = np.array([s[0] for s in states]) - offset
+    rot = np.array([p.getMatrixFromQuaternion(s[1]) for s in states]).reshape(-1, 3, 3)
+    return pos, rot.transpose(2, 0, 1).reshape(3, -1)
+
+
+def _in_links(vectors: np.ndarray, turn: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``vectors`` (V, 3), each given in the frame of its link (``rows`` (V,)), in world
+    axes: one product with every link's rotation (``turn``, :func:`_frames`), then each
+    vector's own link's part of it (a stacked 3x3 product per vector costs more)."""
+    return (vectors @ turn).reshape(len(rows), -1, 3)[np.arange(len(rows)), rows]
+
+
+def _holds(region: Region, x0: float, x1: float, y0: float, y1: float) -> bool:
+    """Whether ``region``'s bounds (included) hold the box [x0, x1] x [y0, y1] [m]."""
+    (rx0, rx1), (ry0, ry1) = region.x_range, region.y_range
+    return rx0 <= x0 and x1 <= rx1 and ry0 <= y0 and y1 <= ry1
+
+
+def _meets(region: Region, x0: float, x1: float, y0: float, y1: float) -> bool:
+    """Whether ``region``'s bounds (included) meet the box [x0, x1] x [y0, y1] [m]."""
+    (rx0, rx1), (ry0, ry1) = region.x_range, region.y_range
+    return rx0 <= x1 and x0 <= rx1 and ry0 <= y1 and y0 <= ry1
 
 
 @dataclass
@@ -291,22 +329,26 @@ class SkinSurface(TissueModel):
         # each hand's links read once a step, and each group's row among them
         self._links = []
         self._probes = []  # per hand, every part's probes in one array: (points, radii, part)
+        self._parts = []  # per hand, the parts' vectors stacked for one product (_Parts)
         for h in self.hands:
             unique = sorted(set(h.links))
-            self._links.append((unique, np.array([unique.index(k) for k in h.links])))
+            row = np.array([unique.index(k) for k in h.links])
+            self._links.append((unique, row))
             part = np.concatenate([np.full(len(r), g) for g, r in enumerate(h.radii)])
             self._probes.append((np.concatenate(h.points), np.concatenate(h.radii), part))
+            self._parts.append(_Parts.of(h, row))
         self._contact: list[_Contact | None] = [None] * a
         self._wait = [0] * a  # physics steps a hand clear of the skin is not looked at
         self._count = 0
+        self._plate = 0.0
         self.state = SkinState(np.zeros(a), np.zeros(a), np.zeros(a))
 
     # -- driving ---------------------------------------------------------------------------
     def step(self) -> SkinState:
         """Read every hand's pose and apply its tissue force for the next physics step."""
-        depth, force = np.zeros(len(self.hands)), np.zeros(len(self.hands))
         full = self._count % _FULL == 0
         self._count += 1
+        depths, forces = [0.0] * len(self.hands), [0.0] * len(self.hands)
         for i, hand in enumerate(self.hands):
             if full or (self._contact[i] is None and self._wait[i] <= 0):
                 self._full(i, hand)
@@ -316,11 +358,18 @@ class SkinSurface(TissueModel):
             if contact is None:
                 self._forces[i] = (0.0, 0.0, 0.0)
                 continue
-            depth[i], force[i] = self._apply(i, hand, contact)
+            depths[i], forces[i] = self._apply(i, hand, contact)
+        depth = np.array(depths)
         rate = (depth - self._previous) / self.dt
         self._previous = depth
-        self.state = SkinState(depth, rate, force)
+        self._plate = sum(forces)
+        self.state = SkinState(depth, rate, np.array(forces))
         return self.state
+
+    @property
+    def plate_force(self) -> float:
+        """Total force the skin transmits to the table [N]: every hand's, this step."""
+        return self._plate
 
     def _full(self, i: int, hand: HandProbes) -> _Contact | None:
         """Evaluate every probe near the skin: the deepest, and each link's share-weighted
@@ -328,19 +377,21 @@ class SkinSurface(TissueModel):
         p, scene = self._p, self.scene
         links, row = self._links[i]
         states = p.getLinkStates(hand.body, links, physicsClientId=self.client)
-        pos = np.array([s[0] for s in states]) - self.offset
-        rot = np.array([p.getMatrixFromQuaternion(s[1]) for s in states]).reshape(-1, 3, 3)
+        pos, turn = _frames(p, states, self.offset)
         # only the parts whose lowest point is near the skin, and faces that face it
-        pr, rr = pos[row], rot[row]
-        centres = pr + np.einsum("gij,gj->gi", rr, hand.centres)
+        parts = self._parts[i]
+        moved = _in_links(parts.vectors, turn, parts.rows)
+        g = len(row)
+        centres = moved[:g] + pos[row]
         z, gx, gy = scene.surface_height_gradient(centres[:, 0], centres[:, 1])
-        n = _normals(gx, gy)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        axes = np.einsum("gij,gkj->gki", rr, hand.axes)
-        extent = hand.radius + np.abs(np.einsum("gki,gi->gk", axes, n)).sum(axis=1)
-        lowest = (centres[:, 2] - z) * n[:, 2] - extent
-        facing = np.einsum("gij,gj,gi->g", rr, hand.facing, n)
-        near = np.flatnonzero((lowest < _NEAR) & ((facing < _FACING) | (hand.radius > 0)))
+        nz = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        nx, ny = -gx * nz, -gy * nz
+        a, b, out = moved[g : 2 * g], moved[2 * g : 3 * g], moved[3 * g :]
+        extent = (hand.radius + np.abs(a[:, 0] * nx + a[:, 1] * ny + a[:, 2] * nz)
+                  + np.abs(b[:, 0] * nx + b[:, 1] * ny + b[:, 2] * nz))  # fmt: skip
+        lowest = (centres[:, 2] - z) * nz - extent
+        facing = out[:, 0] * nx + out[:, 1] * ny + out[:, 2] * nz
+        near = np.flatnonzero((lowest < _NEAR) & ((facing < _FACING) | parts.rounded))
         self._contact[i] = None
         if near.size == 0:
             # clear of the skin: no part can reach it for this many steps at the fastest
@@ -351,7 +402,7 @@ class SkinSurface(TissueModel):
         chosen[near] = True
         chosen = chosen[part]
         local, radii, owner = points[chosen], radii[chosen], row[part[chosen]]
-        pts = np.einsum("pij,pj->pi", rot[owner], local) + pos[owner]
+        pts = _in_links(local, turn, owner) + pos[owner]
         z, gx, gy = scene.surface_height_gradient(pts[:, 0], pts[:, 1])
         depths = radii - (pts[:, 2] - z) / np.sqrt(1.0 + gx * gx + gy * gy)
         deepest = int(np.argmax(depths))
@@ -367,32 +418,38 @@ class SkinSurface(TissueModel):
             share[deepest] = 1.0
         share /= share.sum()
         loaded = share > 0.0
-        # the regions of the loaded probes only, as indices: naming the region of every
-        # probe near the skin (object arrays of names) was a fifth of this call
-        owners = scene.region_index(pts[loaded, 0], pts[loaded, 1])
+        laws = self._laws(pts[loaded, 0], pts[loaded, 1], share[loaded], region)
         # the force's direction: the loaded probes' skin normals, share-weighted (a flat
         # palm in a hollow rests on its rim; the rims' sideways pushes cancel)
-        normal = share @ _normals(gx, gy)
-        normal /= np.linalg.norm(normal)
+        normal = np.array([-(share @ gx), -(share @ gy), share.sum()])
+        normal /= math.sqrt(normal @ normal)
         points = []
-        for r in np.unique(owner[loaded]):
-            w = share[owner == r]
-            at = (w @ local[owner == r]) / w.sum()
-            points.append((int(links[r]), int(r), float(w.sum()), tuple(at.tolist())))
+        for r in range(len(links)):
+            mine = owner == r
+            if not loaded[mine].any():
+                continue
+            w = share[mine]
+            at = (w @ local[mine]) / w.sum()
+            points.append((int(links[r]), r, float(w.sum()), tuple(at.tolist())))
         first = int(owner[deepest])
         rows = [first] + [r for _, r, _, _ in points if r != first]
         contact = _Contact(first, tuple(local[deepest].tolist()), float(radii[deepest]), points,
-                           tuple(normal.tolist()), region.name, region.tissue,
-                           self._laws(owners, share[loaded], region), rows,
+                           tuple(normal.tolist()), region.name, region.tissue, laws, rows,
                            [int(links[r]) for r in rows])  # fmt: skip
         self._contact[i] = contact
         return contact
 
-    def _laws(self, index: np.ndarray, w: np.ndarray,
+    def _laws(self, x: np.ndarray, y: np.ndarray, w: np.ndarray,
               deepest: Region) -> list[tuple[float, str, Tissue]]:  # fmt: skip
-        """(share, region name, tissue) of each region under the loaded probes, whose
-        shares are ``w`` and regions ``index`` (``Scene.region_index``) (a region's share:
-        its probes'; a probe off every region meets the deepest's)."""
+        """(share, region name, tissue) of each region under the loaded probes at world
+        (x, y) [m], whose shares are ``w`` (a region's share: its probes'; a probe off
+        every region meets the deepest probe's region, ``deepest``)."""
+        x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
+        if _holds(deepest, x0, x1, y0, y1) and not any(
+            _meets(r, x0, x1, y0, y1) for r in self._regions[: self._regions.index(deepest)]
+        ):  # every probe in the deepest's region, and in no region before it: the usual case
+            return [(float(w.sum()), deepest.name, deepest.tissue)]
+        index = self.scene.region_index(x, y)
         index = np.where(index < 0, self._regions.index(deepest), index)
         return [(float(w[index == r].sum()), region.name, region.tissue)
                 for r, region in enumerate(self._regions) if (index == r).any()]  # fmt: skip
