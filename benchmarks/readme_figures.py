@@ -45,6 +45,7 @@ TRACKED = ("press", "push", "vibrate")
 #: The evaluation windows and force sources of report.json's scores, as the README names them.
 WINDOW_LABELS = {"whole": "whole technique phase", "settled": "settled window"}
 SOURCE_LABELS = {"f_d": "desired force f_d", "plate": "plate", "wrist": "wrist FT 300-S"}
+TISSUE_LABELS = {"surface": "the analytic skin", "patches": "the patch layer"}
 # block name -> whether --check compares it (timing figures vary by machine: never checked)
 BLOCKS = {"reproduce": True, "reproduce-timing": False}
 GENERATED = (
@@ -248,11 +249,14 @@ def render_timing(report: Mapping[str, Any]) -> str:
     for name in TECHNIQUES:
         meta = techs[name].get("meta", {})
         text = f"{name} {float(meta.get('real_time_factor', math.nan)):.2f}"
-        if name == "push" and meta.get("tissue_patches"):
+        if name == "push" and meta.get("tissue") == "patches" and meta.get("tissue_patches"):
             text += f" ({meta['tissue_patches']} tissue patches under the stroke)"
         rtf.append(text)
     wall = report.get("wall_time")
     took = f"the whole run took {wall:.0f} s; " if isinstance(wall, (int, float)) else ""
+    kind = techs[TECHNIQUES[0]].get("meta", {}).get("tissue")
+    if kind in TISSUE_LABELS:
+        took += f"on {TISSUE_LABELS[kind]}, "
     return "\n".join(
         [
             "<!-- written by benchmarks/readme_figures.py --write; not checked: wall time "

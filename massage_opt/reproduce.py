@@ -84,7 +84,7 @@ from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
 from massage_opt.sim.run import StationRun
-from massage_opt.sim.world import TISSUE_MODELS
+from massage_opt.sim.world import DEFAULT_TISSUE, TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES, get_technique
 
 log = logging.getLogger(__name__)
@@ -353,7 +353,7 @@ def reproduce(
     watchdog: bool = True,
     arms: int = 2,
     jobs: int = 1,
-    tissue: str = "patches",
+    tissue: str = DEFAULT_TISSUE,
     cache: Any = None,
 ) -> ReproduceResult:
     """Run the whole pipeline for ``techniques`` and write the results to ``out``.
@@ -376,7 +376,8 @@ def reproduce(
             and scene are sent to it, or loaded there when None), ``jobs`` at a time; 1
             (default) runs them one after the other in this process. The report is the
             same either way: every stage is deterministic.
-        tissue: The simulation's tissue model (:data:`massage_opt.sim.world.TISSUE_MODELS`).
+        tissue: The simulation's tissue model (:data:`massage_opt.sim.world.TISSUE_MODELS`;
+            default the analytic skin).
         cache: Where plans are looked up and stored (:func:`massage_opt.planner.plan`'s
             ``cache``: a :class:`~massage_opt.planner.cache.PlanCache`, a folder, True for
             the default one); None (default): every technique is planned. The report says
@@ -734,7 +735,7 @@ def beat_corrections(
     *,
     watchdog: bool = True,
     say: Callable[[str], None] | None = None,
-    tissue: str = "patches",
+    tissue: str = DEFAULT_TISSUE,
 ) -> dict[str, Any]:
     """The beat's strike corrections side by side (``report.json`` ``corrections``): one
     arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:

@@ -12,7 +12,7 @@ import pytest
 from massage_opt.errors import UnknownName
 from massage_opt.model.kinematics import solve_ik
 from massage_opt.pipeline import run
-from massage_opt.sim.world import TISSUE_MODELS, World
+from massage_opt.sim.world import DEFAULT_TISSUE, TISSUE_MODELS, World
 
 SPOT = (0.40, 0.05)  # [m] shenshu, lumbar: a concave spot, where the palm's sag is largest
 
@@ -189,6 +189,13 @@ SIDE_BY_SIDE = {
     "press": (10.0, 0.75, 0.3),
     "push": (7.5, 4.5, 1.0),
 }
+
+
+def test_a_simulation_runs_on_the_skin_unless_told(prepared):
+    """The analytic skin is the default tissue model; the patch layer is there on request."""
+    assert DEFAULT_TISSUE == "surface"
+    assert run(prepared["press"], duration=0.2).meta["tissue"] == "surface"
+    assert run(prepared["press"], duration=0.2, tissue="patches").meta["tissue"] == "patches"
 
 
 @pytest.mark.parametrize("technique", sorted(SIDE_BY_SIDE))

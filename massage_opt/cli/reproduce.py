@@ -24,7 +24,7 @@ from massage_opt.reproduce import (
     safety_summary,
     station_text,
 )
-from massage_opt.sim.world import TISSUE_MODELS
+from massage_opt.sim.world import DEFAULT_TISSUE, TISSUE_MODELS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,9 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "techniques; 1 runs them one after the other)",
     )  # fmt: skip
     parser.add_argument(
-        "--tissue", choices=TISSUE_MODELS, default="patches",
-        help="tissue model of the simulation: the PyBullet patch layer (default) or the "
-        "analytic skin (faster)",
+        "--tissue", choices=TISSUE_MODELS, default=DEFAULT_TISSUE,
+        help="tissue model of the simulation: the analytic skin (default) or the PyBullet "
+        "patch layer (slower)",
     )  # fmt: skip
     add_cache_option(parser)
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")

@@ -31,7 +31,7 @@ from massage_opt.problem import load_problem
 from massage_opt.sim.display import require_display
 from massage_opt.sim.faults import FAULTS, make_fault, parse_fault
 from massage_opt.sim.run import problem_faults, simulate
-from massage_opt.sim.world import TISSUE_MODELS
+from massage_opt.sim.world import DEFAULT_TISSUE, TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES
 from massage_opt.timing import Trajectory, load_trajectory
 
@@ -46,8 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", default=None, help="run log CSV (default <technique>_run.csv)")
     parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     parser.add_argument(
-        "--tissue", choices=TISSUE_MODELS, default="patches",
-        help="tissue model: the PyBullet patch layer (default) or the analytic skin (faster)",
+        "--tissue", choices=TISSUE_MODELS, default=DEFAULT_TISSUE,
+        help="tissue model: the analytic skin (default) or the PyBullet patch layer (slower)",
     )  # fmt: skip
     parser.add_argument(
         "--fault", action="append", default=[], metavar="KIND:key=value,...",

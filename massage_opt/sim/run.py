@@ -44,7 +44,7 @@ from massage_opt.planner.plan import PlanInfo
 from massage_opt.safety import SafetyLimits, Watchdog
 from massage_opt.sim.faults import Fault, ReferenceFault, parse_fault
 from massage_opt.sim.log import RunLog
-from massage_opt.sim.world import ArmHandle, ArmStep, World
+from massage_opt.sim.world import DEFAULT_TISSUE, ArmHandle, ArmStep, World
 from massage_opt.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -97,7 +97,7 @@ def simulate(
     patch_size: float | None = None,
     learn: bool | None = None,
     correction: str | StrikeCorrection | None = None,
-    tissue: str = "patches",
+    tissue: str = DEFAULT_TISSUE,
 ) -> RunLog:
     """Execute a session trajectory in PyBullet under the massage controller; record it.
 
@@ -127,7 +127,8 @@ def simulate(
             (:data:`massage_opt.control.correction.CORRECTIONS`) or a
             :class:`~massage_opt.control.correction.StrikeCorrection`; None: the problem
             file's ``[control] correction`` (the session's meta), else ``"depth"``.
-        tissue: The tissue model, one of :data:`massage_opt.sim.world.TISSUE_MODELS`.
+        tissue: The tissue model, one of :data:`massage_opt.sim.world.TISSUE_MODELS` (default
+            the analytic skin, :data:`~massage_opt.sim.world.DEFAULT_TISSUE`).
 
     Returns:
         A :class:`RunLog`.
@@ -393,7 +394,7 @@ def simulate_station(
     gui: bool = False,
     seed: int = 0,
     patch_size: float | None = None,
-    tissue: str = "patches",
+    tissue: str = DEFAULT_TISSUE,
 ) -> StationRun:
     """Execute a station's sessions (:func:`massage_opt.pipeline.prepare_station`) in one
     PyBullet world on one mannequin: each working arm under its own controller with its

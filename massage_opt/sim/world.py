@@ -72,6 +72,10 @@ TARE_AVERAGE = 0.5
 #: collide with (:class:`~massage_opt.sim.tissue.TissueLayer`), or the scene's analytic
 #: skin pressed by each hand's probes (:class:`~massage_opt.sim.skin.SkinSurface`).
 TISSUE_MODELS = ("patches", "surface")
+#: The tissue model a simulation uses unless told: the analytic skin, the same region law
+#: as the patches without a grid to ride over, and three to ten times faster (the patch
+#: layer stays as the validated reference: tests/test_skin.py).
+DEFAULT_TISSUE = "surface"
 
 
 @dataclass
@@ -535,7 +539,8 @@ class World:
         tissue_bounds: ((x_min, x_max), (y_min, y_max)) world area [m] the tissue covers;
             default: a 0.2 m square around the scene's first target.
         patch_size: Tissue grid spacing [m] (the patch model's).
-        tissue: The tissue model, one of :data:`TISSUE_MODELS`.
+        tissue: The tissue model, one of :data:`TISSUE_MODELS` (default :data:`DEFAULT_TISSUE`,
+            the analytic skin).
         q0: Initial configuration of the first arm [rad] (default ``robot.q_home``).
         seed: Seed of the sensor noise (the first arm's wrist ``seed``, the plate
             ``seed + 1``, arm ``i``'s wrist ``seed + 2 i``).
@@ -559,7 +564,7 @@ class World:
         control_period: float = SERVO_PERIOD,
         tissue_bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
         patch_size: float = 0.03,
-        tissue: str = "patches",
+        tissue: str = DEFAULT_TISSUE,
         q0: np.ndarray | None = None,
         seed: int = 0,
         more_arms: Sequence[tuple[str, Robot, pin.SE3, np.ndarray | None]] = (),
