@@ -254,6 +254,12 @@ def render_timing(report: Mapping[str, Any]) -> str:
         rtf.append(text)
     wall = report.get("wall_time")
     took = f"the whole run took {wall:.0f} s; " if isinstance(wall, (int, float)) else ""
+    plans = report.get("plans") or {}
+    cached = [(plans.get(name) or {}).get("from_cache") for name in TECHNIQUES]
+    if took and all(c is True for c in cached):
+        took = took.replace("; ", " with every plan from the plan cache; ")
+    elif took and all(c is False for c in cached):
+        took = took.replace("; ", " with every plan solved; ")
     kind = techs[TECHNIQUES[0]].get("meta", {}).get("tissue")
     if kind in TISSUE_LABELS:
         took += f"on {TISSUE_LABELS[kind]}, "

@@ -44,7 +44,7 @@ def _report():
             "paper_robot": {"score": paper, "total": 7},
             "tracking": {},
             "safety_events": [],
-            "meta": {"real_time_factor": 2.5, "tissue_patches": 42},
+            "meta": {"real_time_factor": 2.5, "tissue": "patches", "tissue_patches": 42},
         }
     techniques["press"]["tracking"] = {
         "plate": _tracking(1.5, 20.25, 0.31, 0.77),
@@ -148,6 +148,14 @@ def test_render_quotes_the_report(figures):
     timing = " ".join(blocks["reproduce-timing"].split())
     assert "Measured on Testix-1.0, 2 cores" in timing and "at 0123456," in timing
     assert "whole run took 123 s" in timing and "push 2.50 (42 tissue patches" in timing
+    assert "on the patch layer" in timing and "plan cache" not in timing  # some plans solved
+    skin = copy.deepcopy(_report())
+    for name in figures.TECHNIQUES:
+        skin["techniques"][name]["meta"]["tissue"] = "surface"  # probes, not patches
+        skin["plans"][name]["from_cache"] = True
+    timing = " ".join(figures.render(skin)["reproduce-timing"].split())
+    assert "took 123 s with every plan from the plan cache; on the analytic skin" in timing
+    assert "tissue patches" not in timing
     assert not figures.BLOCKS["reproduce-timing"] and figures.BLOCKS["reproduce"]
 
 
