@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgpack
 import numpy as np
 import pinocchio as pin
 
@@ -353,6 +354,15 @@ def _rotation_y_to(d: np.ndarray) -> np.ndarray:
     return m
 
 
+def _ext(value: Any) -> msgpack.ExtType:
+    """meshcat's typed arrays (``umsgpack.Ext``) as msgpack extension types."""
+    import umsgpack
+
+    if isinstance(value, umsgpack.Ext):
+        return msgpack.ExtType(value.type, value.data)
+    raise TypeError(f"cannot pack a {type(value).__name__} for the replay")
+
+
 class _SceneRecorder:
     """What meshcat's server keeps of the commands a ``Visualizer`` sends (the scene tree:
     per node its object, properties, transform and animation), and the static page its
@@ -364,12 +374,13 @@ class _SceneRecorder:
         self.tree = SceneTree()
 
     def send(self, command: Any) -> None:
-        import umsgpack
         from meshcat.servers.tree import SceneTree, find_node
 
         data = command.lower()
         path = [p for p in data["path"].split("/") if p]
-        packed = umsgpack.packb(data)
+        # the bytes meshcat's own umsgpack would write (checked command by command on a
+        # press replay), ten times faster: an animation is tens of thousands of keyframes
+        packed = msgpack.packb(data, default=_ext, use_bin_type=True)
         kind = data["type"]
         node = find_node(self.tree, path)
         if kind == "set_object":
