@@ -332,6 +332,7 @@ class MassageController:
         self._filter.reset(np.zeros(robot.nq))
         self._correction_prev = np.zeros(robot.nq)
         self._sensor_data = robot.model.createData()
+        self._sensor_acc: dict[int, np.ndarray] = {}  # the plan's, per session sample [m/s^2]
         self._sensor_fid = robot.model.getFrameId(robot.sensor_frame)
         self._R_base = scene.robot_base.rotation
         self._vib_frequency = info.technique_frequency
@@ -398,8 +399,10 @@ class MassageController:
             return None
         traj = self.session
         ks = min(max(int(round(stamp / self.period)), 0), traj.n_samples - 1)
-        acc = _sensor_acceleration(self.robot, self._sensor_data, self._sensor_fid, traj, ks,
-                                   self.scene)  # fmt: skip
+        acc = self._sensor_acc.get(ks)
+        if acc is None:  # a sample is read up to three times (the loop, the watchdog, the log)
+            acc = self._sensor_acc[ks] = _sensor_acceleration(
+                self.robot, self._sensor_data, self._sensor_fid, traj, ks, self.scene)
         return np.asarray(force, dtype=float) + self.payload_mass * acc - self.bias
 
     def normal_force(self, force: np.ndarray, stamp: float | None) -> float:
