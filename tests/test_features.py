@@ -16,6 +16,7 @@ from massage_opt.analysis.features import (
     FeatureWarning,
     features,
     segments,
+    shape_moments,
     spectrum,
 )
 from massage_opt.errors import InvalidInput
@@ -358,3 +359,18 @@ def test_to_dict_has_the_new_fields():
     d = features(f, RATE).to_dict()
     assert {"peak", "periodicity", "segments"} <= set(d)
     assert isinstance(d["segments"], int) and d["periodicity"] == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_shape_moments_are_scipys_to_the_bit(seed):
+    """Skewness and excess kurtosis are computed without scipy.stats (its import cost a
+    planning process most of a second) by scipy's own operations: the same bits."""
+    rng = np.random.default_rng(seed)
+    for x in (rng.standard_normal(7), 20.0 + 3.0 * rng.standard_normal(4000),
+              rng.exponential(size=999), np.maximum(rng.standard_normal(500), 0.0)):
+        assert shape_moments(x) == (stats.skew(x, bias=True),
+                                    stats.kurtosis(x, fisher=True, bias=True))
+
+
+def test_shape_moments_of_a_constant_signal_are_nan():
+    assert all(np.isnan(shape_moments(np.full(50, 12.5))))

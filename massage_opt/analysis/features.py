@@ -93,12 +93,12 @@ where both of the samples it is interpolated from count.
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from dataclasses import asdict, dataclass
 from types import MappingProxyType
 
 import numpy as np
-from scipy import stats
 
 from massage_opt._validate import finite_array, positive
 from massage_opt.errors import InvalidInput
@@ -326,13 +326,14 @@ def features(
             FeatureWarning,
             stacklevel=2,
         )
+    skew, kurtosis = shape_moments(pooled)
     return Features(
         max=float(np.max(pooled)),
         min=float(np.min(pooled)),
         mean=float(np.mean(pooled)),
         std=std,
-        skew=float(stats.skew(pooled, bias=True)),
-        kurtosis=float(stats.kurtosis(pooled, fisher=True, bias=True)),
+        skew=skew,
+        kurtosis=kurtosis,
         frequency=f0,
         resolution=spec.resolution,
         duration=pooled.size / rate,
@@ -579,6 +580,24 @@ def _uniform(
     return np.interp(grid, tt, x), 1.0 / step, True, mask
 
 
+def shape_moments(x: np.ndarray) -> tuple[float, float]:
+    """Sample skewness ``m3 / m2**1.5`` and excess kurtosis ``m4 / m2**2 - 3`` [-] of the
+    1-D array ``x``, biased (``m_k`` the k-th central moment), NaN for a signal that is
+    constant to rounding.
+
+    The operations of ``scipy.stats.skew(x, bias=True)`` and ``scipy.stats.kurtosis(x,
+    fisher=True, bias=True)``, in their order (the same bits), without importing
+    ``scipy.stats``: that import was most of a second of every planning process's start.
+    """
+    mean = np.mean(x, axis=0, keepdims=True)
+    d = x - mean
+    d2 = d**2
+    m2, m3, m4 = np.mean(d2, axis=0), np.mean(d2 * d, axis=0), np.mean(d2**2, axis=0)
+    if m2 <= (np.finfo(m2.dtype).eps * mean[0]) ** 2:
+        return math.nan, math.nan
+    return float(m3 / m2**1.5), float(m4 / m2**2.0 - 3)
+
+
 __all__ = [
     "FeatureRow",
     "FEATURE_NAMES",
@@ -593,6 +612,7 @@ __all__ = [
     "Features",
     "Spectrum",
     "features",
+    "shape_moments",
     "segments",
     "spectrum",
 ]

@@ -9,10 +9,9 @@ from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy import stats
 
 from massage_opt._validate import finite_array, positive
-from massage_opt.analysis.features import Features, features
+from massage_opt.analysis.features import Features, features, shape_moments
 from massage_opt.errors import InvalidInput
 
 
@@ -84,13 +83,14 @@ class ForceProfile(ABC):
         ``samples`` midpoint samples (exact for a long record of whole periods)."""
         u = (np.arange(samples) + 0.5) * (self.period / samples)
         f = np.maximum(self._force(u), 0.0)
+        skew, kurtosis = shape_moments(f)
         return {
             "max": float(f.max()),
             "min": float(f.min()),
             "mean": float(f.mean()),
             "std": float(f.std()),
-            "skew": float(stats.skew(f)),
-            "kurtosis": float(stats.kurtosis(f)),
+            "skew": skew,
+            "kurtosis": kurtosis,
         }
 
     def harmonic_ratio(self, samples: int = 20000, harmonics: int = 50) -> float:
