@@ -83,6 +83,7 @@ from massage_opt.planner.cache import PlanCache, resolve_cache
 from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
 from massage_opt.provenance import provenance
+from massage_opt.safety import CommandUse
 from massage_opt.sim.run import StationRun
 from massage_opt.sim.world import DEFAULT_TISSUE, TISSUE_MODELS
 from massage_opt.techniques import TECHNIQUES, get_technique
@@ -643,6 +644,8 @@ def _technique(
         say(f"[{name}] safety watchdog off")
     margin = safety_margin(run, scene)  # the true tissue force (both hands' on a station)
     say(f"[{name}] {margin}")
+    if "command_use" in run.meta:
+        say(f"[{name}] {CommandUse.from_dict(run.meta['command_use'])}")
     files = {} if outputs is None else _files(name, run, station_run, p, plan_scene, robot,
                                               scene, outputs, plots, say)  # fmt: skip
     return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene,

@@ -796,3 +796,55 @@ def test_a_stop_mid_strike_brakes_from_the_commanded_state(prepared):
         deepest[name] = max(reached)
     assert deepest["full state"] <= planned[bottom] + 1e-3, deepest
     assert deepest["velocity only"] > deepest["full state"] + 2e-3, deepest
+
+
+# ------------------------------------------------------------- what the commands asked
+
+
+def _cubic_path(limits, period=0.008, seconds=2.0, share=0.5):
+    """Joint commands along a smooth sine at ``share`` of every limit."""
+    t = np.arange(0.0, seconds, period)
+    w = 2.0 * np.pi
+    # amplitude so that velocity, acceleration and jerk all stay at `share` of the limits
+    amp = share * np.min(np.stack([limits.velocity / w, limits.acceleration / w**2,
+                                   limits.jerk / w**3]), axis=0)  # fmt: skip
+    mid = 0.5 * (limits.lower + limits.upper)
+    return t, mid + amp * np.sin(w * t)[:, None]
+
+
+def test_command_use_measures_a_smooth_path_within_the_limits(robot):
+    from massage_opt.safety import command_use
+
+    t, q = _cubic_path(robot.limits)
+    use = command_use(q, 0.008, robot.limits, t)
+    assert use.ok and use.over == 0 and use.samples == len(t)
+    shares = [use.velocity, use.acceleration, use.jerk]
+    assert max(shares) > 0.45 and all(s <= 0.5 + 1e-9 for s in shares)  # differences average
+    assert use.to_dict()["ok"] is True
+    assert "commands used up to" in str(use)
+
+
+def test_command_use_finds_a_step_and_names_its_joint_and_time(robot):
+    from massage_opt.safety import CommandUse, command_use
+
+    t, q = _cubic_path(robot.limits)
+    q[100:, 2] += 0.01  # a 10 mrad step in joint 3 at t = 0.8 s
+    use = command_use(q, 0.008, robot.limits, t)
+    assert not use.ok and use.over >= 3  # the step and the differences after it
+    assert use.jerk > 100.0 and use.joints["jerk"] == robot.limits.names[2]
+    assert abs(use.times["velocity"] - t[99]) < 1e-12
+    assert "over 1.10 of a limit" in str(use) and CommandUse.from_dict(use.to_dict()) == use
+
+
+def test_command_use_rejects_what_it_cannot_judge(robot):
+    from massage_opt.safety import command_use
+
+    n = robot.limits.n
+    with pytest.raises(InvalidInput, match="at least 4"):
+        command_use(np.zeros((3, n)), 0.008, robot.limits)
+    bad = np.zeros((10, n))
+    bad[4, 1] = np.nan
+    with pytest.raises(InvalidInput):
+        command_use(bad, 0.008, robot.limits)
+    with pytest.raises(InvalidInput):
+        command_use(np.zeros((10, n + 1)), 0.008, robot.limits)

@@ -190,6 +190,13 @@ def test_press_tracks_desired_force(runs):
     assert log.plate_force.max() < runs[1].regions["lumbar"].max_force
     # the wrist channel sees the same force as the plate (sensor model, bias, payload)
     assert np.abs(log.wrist_force[m] - log.plate_force[m]).mean() < 1.0
+    # what the commands asked of the arm is judged after the run, from the log's commands
+    from massage_opt.safety import command_use
+
+    use = log.meta["command_use"]
+    again = command_use(log.q_command, log.meta["period"], runs[0].limits, log.t)
+    assert use == again.to_dict() and use["samples"] == len(log.t)
+    assert use["velocity"] <= 1.0  # the watchdog's one-period check holds it
 
 
 class _RegionRecorder:

@@ -489,7 +489,8 @@ def evaluate_run(
     meta = {
         **facts,
         **{k: log.meta[k] for k in ("real_time_factor", "simulated_time", "wall_time",
-                                    "tissue", "tissue_patches") if k in log.meta},  # fmt: skip
+                                    "tissue", "tissue_patches", "command_use")
+           if k in log.meta},  # fmt: skip
     }
     return TechniqueEvaluation(technique, channel, wins, feats, scores, mine, paper, tracking,
                                reasons, meta)  # fmt: skip

@@ -162,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
         "real_time_factor": log.meta.get("real_time_factor"),
         "watchdog": not args.no_watchdog, "faults": specs,
         "tissue_scale": args.tissue_scale, "safety_events": safety,
+        "command_use": log.meta.get("command_use"),
         "first_event": safety[0] if safety else None,
         # judged on the true tissue force (the wrist log saturates at the sensor's range)
         **outcome.to_dict(),

@@ -10,6 +10,9 @@ What is checked, where
 * **Each control period, before a command is sent** (:mod:`massage_opt.safety.watchdog`)
   -- :class:`Watchdog` checks force, force rate, the sensor's health, the command, the
   desired force and contact; a trip latches until an explicit restart.
+* **After a run** (:mod:`massage_opt.safety.commands`) -- :func:`command_use`: the share
+  of the arm's velocity, acceleration and jerk limits the commands used (finite
+  differences over the periods); every run log carries it as ``meta["command_use"]``.
 * **On a trip** -- the protective stop, :class:`massage_opt.control.stop.ProtectiveStop`
   (stage control, above this one), retracts the tool along the surface normal.
 
@@ -42,6 +45,7 @@ How a control loop uses it (the exact calls)
 """
 
 from massage_opt.safety.check import PlanCheck, check_plan
+from massage_opt.safety.commands import COMMAND_TOLERANCE, CommandUse, command_use
 from massage_opt.safety.limits import (
     ISO_TS_15066_QUASI_STATIC,
     REDUCED_SPEED,
@@ -64,12 +68,14 @@ from massage_opt.safety.watchdog import (
 
 __all__ = [
     "CAUSES",
+    "COMMAND_TOLERANCE",
     "ISO_TS_15066_QUASI_STATIC",
     "REDUCED_SPEED",
     "ROBOT_MOVING_MASS",
     "SENSOR_RANGE",
     "TARE_TOLERANCE",
     "TOOL_CONTACT_AREA",
+    "CommandUse",
     "IsoRegion",
     "PlanCheck",
     "RegionLimits",
@@ -78,6 +84,7 @@ __all__ = [
     "SafetyLimits",
     "Watchdog",
     "check_plan",
+    "command_use",
     "default_watchdog",
     "iso_row",
 ]

@@ -41,7 +41,7 @@ from massage_opt.model.body import Scene
 from massage_opt.model.robot import Robot
 from massage_opt.model.station import Station
 from massage_opt.planner.plan import PlanInfo
-from massage_opt.safety import SafetyLimits, Watchdog
+from massage_opt.safety import SafetyLimits, Watchdog, command_use
 from massage_opt.sim.faults import Fault, ReferenceFault, parse_fault
 from massage_opt.sim.log import RunLog
 from massage_opt.sim.world import DEFAULT_TISSUE, ArmHandle, ArmStep, World
@@ -269,6 +269,9 @@ class _ArmLoop:
         if ctrl.learner is not None:
             meta["learning"] = {"cycles": ctrl.learner.cycles, "cycle_rms": ctrl.learner.history}
         arr = {k: np.asarray(v) for k, v in rows.items() if k != "phase"}
+        if len(arr["t"]) >= 4:  # what the commands asked of the arm, judged after the run
+            meta["command_use"] = command_use(arr["q_command"], period, ctrl.robot.limits,
+                                              arr["t"]).to_dict()  # fmt: skip
         return RunLog(
             arr["t"], arr["q"], arr["q_command"], arr["tool_pose"], arr["f_d"],
             arr["wrist_force"], arr["plate_force"], arr["x_c"], arr["phi"],
