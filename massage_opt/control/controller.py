@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import ruckig
 
 from massage_opt.control.admittance import AdaptiveAdmittance
 from massage_opt.control.correction import (
@@ -87,6 +88,9 @@ VIBRATION_AMPLITUDE = 0.001
 VIBRATION_MAX_STROKE = 0.002
 #: Time constant of the offset's return to zero outside contact phases [s].
 RELEASE_TIME = 0.1
+#: The least share of each joint limit [-] the correction keeps where the plan uses all of
+#: it (:func:`correction_room`), and all it has while a guarded touch brakes the reference.
+ROOM_FLOOR = 0.1
 #: Largest lead [m] of the admittance's offset over the offset the arm realizes
 #: (:meth:`MassageController._unwind`).
 WINDUP = 1e-3
@@ -370,6 +374,9 @@ class MassageController:
         # full limits: stopped dead, it asked joint 2 for 3.8x its acceleration limit for
         # one period (by finite differences of the command), which a real arm refuses.
         self._brake = OnlineFilter(robot.limits, self.period)
+        span = np.full(robot.nq, self._room.span)
+        self._brake_room = replace(robot.limits.scaled(ROOM_FLOOR, ROOM_FLOOR, ROOM_FLOOR),
+                                   lower=-span, upper=span)  # fmt: skip
         # the patient's tissue, estimated over the contact dwell (force on offset)
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
@@ -669,7 +676,14 @@ class MassageController:
             k >= self._tech_start or self._touching
         ):
             self._room_k = k
-            self._filter.set_limits(self._room.at(k))
+            braking = (self._frozen is not None and not self._handed_over
+                       and self._brake.last_result != ruckig.Result.Finished)  # fmt: skip
+            # while a guarded touch brakes the reference, the brake may use all of each
+            # limit: the correction gets the room's floor, not the plan's room at k (with
+            # it, brake and correction asked joint 4 for 1.75 times its jerk limit); once
+            # the reference is at rest, the plan's room again (held to the floor until the
+            # approach's end, a push on x0.3 tissue lost contact after its landing)
+            self._filter.set_limits(self._brake_room if braking else self._room.at(k))
         inward = self._R_base.T @ (-normal)
         turn = angle * self._turn_axis if angle != 0.0 else None
         q_cmd = self._ik.solve(q_ref, offset * inward, turn)
@@ -760,7 +774,9 @@ class MassageController:
         self._x_c += gap
         self.admittance.reset(offset=self._x_c)
         correction = self._q_prev - traj.q[k]
-        self._filter.reset(correction, self._dq_prev - traj.dq[k])
+        # and its acceleration: reset at rest, the command's acceleration stepped by the
+        # plan's (joint 4's jerk at 1.55 times its limit on the press)
+        self._filter.reset(correction, self._dq_prev - traj.dq[k], self._ddq_prev - traj.ddq[k])
         self._correction_prev = correction
 
     def _schedule(self, t: float) -> None:
@@ -996,7 +1012,7 @@ class CorrectionRoom:
 
 
 def correction_room(
-    limits: JointLimits, traj: Trajectory, floor: float = 0.1, span: float = 0.5,
+    limits: JointLimits, traj: Trajectory, floor: float = ROOM_FLOOR, span: float = 0.5,
     lookahead: float = LOOKAHEAD,
 ) -> CorrectionRoom:  # fmt: skip
     """What the plan leaves of each joint limit for the controller's correction at each
@@ -1033,7 +1049,7 @@ def correction_room(
 
 
 def correction_limits(
-    limits: JointLimits, traj: Trajectory, floor: float = 0.1, span: float = 0.5
+    limits: JointLimits, traj: Trajectory, floor: float = ROOM_FLOOR, span: float = 0.5
 ) -> JointLimits:
     """Joint limits for the controller's correction that hold over the whole session:
     the least of :func:`correction_room`."""
@@ -1139,6 +1155,7 @@ __all__ = [
     "CONTACT_FORCE",
     "NEAR_SKIN",
     "RELEASE_TIME",
+    "ROOM_FLOOR",
     "TARE_DEADBAND",
     "TARE_TIME",
     "VIBRATION_AMPLITUDE",

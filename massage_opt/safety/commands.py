@@ -30,6 +30,7 @@ from massage_opt.model.limits import JointLimits
 #: Share of a limit [-] above which a command counts as over it: the correction's room floor.
 COMMAND_TOLERANCE = 0.10
 _QUANTITIES = ("velocity", "acceleration", "jerk")
+_ROUNDING = 1e-6  # the solvers' numerical noise, as massage-opt check's default tolerance
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ def command_use(
         share = np.abs(d) / getattr(limits, name)
         k, j = np.unravel_index(int(np.argmax(share)), share.shape)
         shares[name], joints[name], times[name] = float(share[k, j]), limits.names[j], float(t[k])
-        over[: share.shape[0]] |= (share > 1.0 + tolerance).any(axis=1)
+        over[: share.shape[0]] |= (share > 1.0 + tolerance + _ROUNDING).any(axis=1)
     return CommandUse(shares["velocity"], shares["acceleration"], shares["jerk"], joints, times,
                       int(over.sum()), int(q.shape[0]), float(tolerance))  # fmt: skip
 
