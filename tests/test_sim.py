@@ -197,6 +197,9 @@ def test_press_tracks_desired_force(runs):
     again = command_use(log.q_command, log.meta["period"], runs[0].limits, log.t)
     assert use == again.to_dict() and use["samples"] == len(log.t)
     assert use["velocity"] <= 1.0  # the watchdog's one-period check holds it
+    # the guarded touch's brake and the correction share the limits: within the room's
+    # floor over them (it asked joint 4 for 1.75 times its jerk limit)
+    assert use["ok"] and use["jerk"] <= 1.1 + 1e-6, use
 
 
 class _RegionRecorder:
