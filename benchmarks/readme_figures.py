@@ -253,13 +253,11 @@ def render_timing(report: Mapping[str, Any]) -> str:
             text += f" ({meta['tissue_patches']} tissue patches under the stroke)"
         rtf.append(text)
     wall = report.get("wall_time")
-    took = f"the whole run took {wall:.0f} s; " if isinstance(wall, (int, float)) else ""
     plans = report.get("plans") or {}
     cached = [(plans.get(name) or {}).get("from_cache") for name in TECHNIQUES]
-    if took and all(c is True for c in cached):
-        took = took.replace("; ", " with every plan from the plan cache; ")
-    elif took and all(c is False for c in cached):
-        took = took.replace("; ", " with every plan solved; ")
+    how = (" with every plan from the plan cache" if all(c is True for c in cached) else
+           " with every plan solved" if all(c is False for c in cached) else "")  # fmt: skip
+    took = f"the whole run took {wall:.0f} s{how}; " if isinstance(wall, (int, float)) else ""
     kind = techs[TECHNIQUES[0]].get("meta", {}).get("tissue")
     if kind in TISSUE_LABELS:
         took += f"on {TISSUE_LABELS[kind]}, "

@@ -55,7 +55,6 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import ruckig
 
 from massage_opt.control.admittance import AdaptiveAdmittance
 from massage_opt.control.correction import (
@@ -374,9 +373,8 @@ class MassageController:
         # full limits: stopped dead, it asked joint 2 for 3.8x its acceleration limit for
         # one period (by finite differences of the command), which a real arm refuses.
         self._brake = OnlineFilter(robot.limits, self.period)
-        span = np.full(robot.nq, self._room.span)
-        self._brake_room = replace(robot.limits.scaled(ROOM_FLOOR, ROOM_FLOOR, ROOM_FLOOR),
-                                   lower=-span, upper=span)  # fmt: skip
+        floor = robot.limits.scaled(ROOM_FLOOR, ROOM_FLOOR, ROOM_FLOOR)
+        self._brake_room = self._room.limits(floor.velocity, floor.acceleration, floor.jerk)
         # the patient's tissue, estimated over the contact dwell (force on offset)
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
@@ -677,7 +675,7 @@ class MassageController:
         ):
             self._room_k = k
             braking = (self._frozen is not None and not self._handed_over
-                       and self._brake.last_result != ruckig.Result.Finished)  # fmt: skip
+                       and not self._brake.finished)  # fmt: skip
             # while a guarded touch brakes the reference, the brake may use all of each
             # limit: the correction gets the room's floor, not the plan's room at k (with
             # it, brake and correction asked joint 4 for 1.75 times its jerk limit); once
@@ -991,9 +989,9 @@ class CorrectionRoom:
         rows = np.stack([self.velocity, self.acceleration, self.jerk])
         if not np.isfinite(rows).all():
             raise InvalidInput("room", "non-finite limits", "finite joint limits")
-        object.__setattr__(self, "_whole", self._limits(self.velocity.min(axis=0),
-                                                        self.acceleration.min(axis=0),
-                                                        self.jerk.min(axis=0)))  # fmt: skip
+        object.__setattr__(self, "_whole", self.limits(self.velocity.min(axis=0),
+                                                       self.acceleration.min(axis=0),
+                                                       self.jerk.min(axis=0)))  # fmt: skip
 
     def at(self, k: int) -> JointLimits:
         """The correction's limits at sample ``k``."""
@@ -1005,8 +1003,9 @@ class CorrectionRoom:
         """The least room over the session: limits that hold at every sample."""
         return self._whole
 
-    def _limits(self, velocity: np.ndarray, acceleration: np.ndarray,
-                jerk: np.ndarray) -> JointLimits:  # fmt: skip
+    def limits(self, velocity: np.ndarray, acceleration: np.ndarray,
+               jerk: np.ndarray) -> JointLimits:  # fmt: skip
+        """A correction's limits with these derivative limits (n,) and the room's span."""
         span = np.full(len(velocity), self.span)
         return JointLimits(-span, span, velocity, acceleration, jerk, self.names)
 

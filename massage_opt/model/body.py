@@ -327,6 +327,16 @@ class Scene:
         contains a point wins (bounds included), as in :meth:`region_at`."""
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         regions = self.regions.values()
+        if x.size:
+            # the points' box in the first region that meets it (the loaded probes under a
+            # hand, nearly always, every physics period): every point is in that one
+            x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
+            for i, r in enumerate(regions):
+                (rx0, rx1), (ry0, ry1) = r.x_range, r.y_range
+                if rx0 <= x1 and x0 <= rx1 and ry0 <= y1 and y0 <= ry1:
+                    if r.contains(x0, y0) and r.contains(x1, y1):
+                        return np.full(x.shape, i)
+                    break
         (x0, x1), (y0, y1) = (np.array([r.x_range for r in regions]).T,
                               np.array([r.y_range for r in regions]).T)  # fmt: skip
         x, y = x[..., None], y[..., None]

@@ -381,8 +381,19 @@ def combine_logs(logs: dict[str, RunLog]) -> RunLog:
         true_force=np.sum([lg.true_force for lg in logs.values()], axis=0),
         events=[e for lg in logs.values() for e in lg.events],
         meta={**first.meta, "arms": list(logs),
-              "safety_events": sum(lg.meta.get("safety_events", 0) for lg in logs.values())},
+              "safety_events": sum(lg.meta.get("safety_events", 0) for lg in logs.values()),
+              **_most_asked(logs)},
     )  # fmt: skip
+
+
+def _most_asked(logs: dict[str, RunLog]) -> dict[str, Any]:
+    """``command_use`` of the arm whose commands used the largest share of a limit (each
+    arm's log has its own)."""
+    uses = [lg.meta["command_use"] for lg in logs.values() if "command_use" in lg.meta]
+    if not uses:
+        return {}
+    return {"command_use": max(uses, key=lambda u: max(u["velocity"], u["acceleration"],
+                                                       u["jerk"]))}  # fmt: skip
 
 
 def simulate_station(

@@ -267,18 +267,6 @@ def _in_links(vectors: np.ndarray, turn: np.ndarray, rows: np.ndarray) -> np.nda
     return (vectors @ turn).reshape(len(rows), -1, 3)[np.arange(len(rows)), rows]
 
 
-def _holds(region: Region, x0: float, x1: float, y0: float, y1: float) -> bool:
-    """Whether ``region``'s bounds (included) hold the box [x0, x1] x [y0, y1] [m]."""
-    (rx0, rx1), (ry0, ry1) = region.x_range, region.y_range
-    return rx0 <= x0 and x1 <= rx1 and ry0 <= y0 and y1 <= ry1
-
-
-def _meets(region: Region, x0: float, x1: float, y0: float, y1: float) -> bool:
-    """Whether ``region``'s bounds (included) meet the box [x0, x1] x [y0, y1] [m]."""
-    (rx0, rx1), (ry0, ry1) = region.x_range, region.y_range
-    return rx0 <= x1 and x0 <= rx1 and ry0 <= y1 and y0 <= ry1
-
-
 @dataclass
 class SkinState:
     """Every arm's contact after a physics step (arrays of shape (A,), one per arm).
@@ -444,11 +432,6 @@ class SkinSurface(TissueModel):
         """(share, region name, tissue) of each region under the loaded probes at world
         (x, y) [m], whose shares are ``w`` (a region's share: its probes'; a probe off
         every region meets the deepest probe's region, ``deepest``)."""
-        x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
-        if _holds(deepest, x0, x1, y0, y1) and not any(
-            _meets(r, x0, x1, y0, y1) for r in self._regions[: self._regions.index(deepest)]
-        ):  # every probe in the deepest's region, and in no region before it: the usual case
-            return [(float(w.sum()), deepest.name, deepest.tissue)]
         index = self.scene.region_index(x, y)
         index = np.where(index < 0, self._regions.index(deepest), index)
         return [(float(w[index == r].sum()), region.name, region.tissue)

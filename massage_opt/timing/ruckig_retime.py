@@ -321,6 +321,11 @@ class OnlineFilter:
         self.last_result: ruckig.Result | None = None
         self.last_calculation_time = 0.0
 
+    @property
+    def finished(self) -> bool:
+        """Whether the last step reached its target (Ruckig's ``Finished``)."""
+        return self.last_result == ruckig.Result.Finished
+
     def set_limits(self, limits: JointLimits) -> None:
         """Limits for the next steps (same joints). A current state beyond the new limits
         is brought back within them by Ruckig's braking pre-trajectory."""
@@ -460,11 +465,11 @@ def track(
     at_rest = False
     # Ruckig may report Working on the step that reaches a moving target: compare states
     while not _same(cast(JointState, filt.state), goal):  # set by reset()
-        if at_rest and filt.last_result == ruckig.Result.Finished:
+        if at_rest and filt.finished:
             break  # at rest on the goal to Ruckig's precision (~1e-8 rad): snapped below
         if extra * period > max_settle:
             raise SolverFailure("ruckig", "not settled", f"after {max_settle} s of settling")
-        gave_up = filt.last_result == ruckig.Result.Finished or extra * period > max_settle / 2
+        gave_up = filt.finished or extra * period > max_settle / 2
         if gave_up and not at_rest and extra:
             goal = JointState(goal.q, np.zeros_like(goal.dq), np.zeros_like(goal.ddq))
             at_rest = True
