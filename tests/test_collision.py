@@ -17,6 +17,7 @@ from massage_opt.model.collision import (
     MIN_DISTANCE,
     StationGeometry,
     _body_mesh,
+    _tiles,
     hand_links,
 )
 from massage_opt.model.kinematics import solve_ik
@@ -98,20 +99,42 @@ def test_far_arms_match_brute_force(robot, scene, station):
 
 def test_body_distance_matches_brute_force(robot, scene, station):
     """The nearest-first search over the body mesh finds the same least distance as all
-    pairs; the palm pressing the skin (a hand link) does not count."""
-    body = _body_mesh(scene, 0.02)
+    pairs, with the arms far from the body and with one pressing it (its links a few cm
+    above the skin); the palm pressing the skin (a hand link) does not count."""
+    body = _body_mesh(scene.skin_grid(0.02), scene.table_height)
     tool = hand_links(robot)
     rng = np.random.default_rng(1)
-    for _ in range(5):
-        q = robot.q_home + rng.uniform(-0.4, 0.4, 6)
-        d = station.distances([q, robot.q_home])
+    press = pin.SE3(np.diag([1.0, -1.0, -1.0]), scene.target("shenshu").position - [0, 0, 0.01])
+    low = solve_ik(robot, scene.robot_base.inverse() * press, "palm").q
+    near = StationGeometry([("arm", robot, scene.robot_base)], scene)
+    cases = [(station, [(q, FAR_LEFT), (robot.q_home, FAR_RIGHT)])
+             for q in robot.q_home + rng.uniform(-0.4, 0.4, (5, 6))]  # fmt: skip
+    cases += [(near, [(q, scene.robot_base)]) for q in low + rng.uniform(-0.1, 0.1, (5, 6))]
+    for geometry, arms in cases:
+        d = geometry.distances([q for q, _ in arms])
         brute = min(
             _distance(g, t, body, pin.SE3.Identity())
-            for qq, base in ((q, FAR_LEFT), (robot.q_home, FAR_RIGHT))
+            for qq, base in arms
             for link, g, t in _world_geometry(robot, base, qq)
             if link not in tool
         )
         assert d.arm_body == pytest.approx(brute, abs=1e-6)
+
+
+def test_the_body_tiles_hold_every_triangle_of_its_mesh(scene):
+    """The search's lower bound is the distance to the union of the tiles: each triangle
+    of the body's mesh (skin, walls, bottom) lies in one tile box, so the bound is never
+    above the true distance."""
+    grid = scene.skin_grid(0.02)
+    mesh = _body_mesh(grid, scene.table_height)
+    lo, hi = _tiles(grid, scene.table_height)
+    vertices = mesh.vertices()
+    triangles = [[mesh.tri_indices(k)[c] for c in range(3)] for k in range(mesh.num_tris)]
+    corners = vertices[np.array(triangles)]  # (T, 3, 3)
+    inside = np.all((corners[:, None] >= lo[None, :, None] - 1e-12)
+                    & (corners[:, None] <= hi[None, :, None] + 1e-12), axis=(2, 3))  # fmt: skip
+    assert inside.any(axis=1).all()
+    assert len(lo) > 20  # a tiling, not the body's one box
 
 
 def test_one_arm_has_no_arm_arm_distance(robot, scene):

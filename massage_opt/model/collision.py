@@ -156,7 +156,8 @@ class StationGeometry:
         (cx, cy), (hx, hy), h = scene.table_center, scene.table_half_extents, scene.table_height
         box = coal.Box(2 * hx, 2 * hy, h)
         table = self._add("table", "table", 0, pin.SE3(np.eye(3), np.array([cx, cy, h / 2])), box)
-        mesh = _body_mesh(scene, positive("body_resolution", body_resolution))
+        grid = scene.skin_grid(positive("body_resolution", body_resolution))
+        mesh = _body_mesh(grid, scene.table_height)
         body = self._add("body", "body", 0, pin.SE3.Identity(), mesh)
         kinds = {
             "arm_arm": [(i, j) for i in range(n) for j in range(i + 1, n) if owner[i] != owner[j]],
@@ -182,6 +183,7 @@ class StationGeometry:
         (x0, x1), (y0, y1) = scene.extent
         self._lo = np.array([x0, y0, scene.table_height])
         self._hi = np.array([x1, y1, float(np.max(mesh.vertices()[:, 2]))])
+        self._tiles = _tiles(grid, scene.table_height)
         self._arm_side = [i for i, _ in kinds["arm_body"]]
         self._reach = np.array([_reach(self._geom.geometryObjects[i].geometry)
                                 for i in self._arm_side])  # fmt: skip
@@ -230,10 +232,14 @@ class StationGeometry:
         """(distance [m], pair index) of the arm side to the body, ``gd`` placed.
 
         Primitives are measured nearest first by a lower bound (their origin's distance to
-        the body's bounding box less their reach) until the bound exceeds the best found.
+        the nearest of the body's tile boxes, :func:`_tiles`, less their reach) until the
+        bound exceeds the best found: over the low lumbar skin the whole body's box lets
+        through half the primitives.
         """
         p = np.array([gd.oMg[g].translation for g in self._arm_side])
-        bound = np.linalg.norm(p - np.clip(p, self._lo, self._hi), axis=1) - self._reach
+        lo, hi = self._tiles
+        gap = p[:, None, :] - np.clip(p[:, None, :], lo, hi)
+        bound = np.sqrt(np.min(np.einsum("gtk,gtk->gt", gap, gap), axis=1)) - self._reach
         pairs = self._ranges["arm_body"]
         best, k_best = math.inf, 0
         for k in np.argsort(bound):
@@ -307,11 +313,26 @@ def _reach(shape) -> float:
     return float(np.linalg.norm(shape.aabb_center) + shape.aabb_radius)
 
 
-def _body_mesh(scene: Scene, resolution: float) -> coal.BVHModelOBBRSS:
-    """Closed mesh: the skin grid on top, the same grid on the table top, walls between."""
-    grid = scene.skin_grid(resolution)
+def _tiles(grid: np.ndarray, floor: float, cells: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes (lows (T, 3), highs (T, 3)) [m] that together hold the mesh of
+    :func:`_body_mesh` on the skin ``grid`` (nx, ny, 3): ``cells`` by ``cells`` grid cells
+    each, from the table top ``floor`` to the tile's highest vertex. A tile shares its
+    border vertices with its neighbours, so that every triangle (and wall) lies in one."""
+    nx, ny = grid.shape[:2]
+    lows, highs = [], []
+    for i in range(0, max(nx - 1, 1), cells):
+        for j in range(0, max(ny - 1, 1), cells):
+            tile = grid[i : i + cells + 1, j : j + cells + 1].reshape(-1, 3)
+            lows.append([tile[:, 0].min(), tile[:, 1].min(), floor])
+            highs.append(tile.max(axis=0))
+    return np.array(lows), np.array(highs)
+
+
+def _body_mesh(grid: np.ndarray, floor: float) -> coal.BVHModelOBBRSS:
+    """Closed mesh: the skin ``grid`` (nx, ny, 3) on top, the same grid on the table top at
+    height ``floor`` [m], walls between."""
     top = grid.reshape(-1, 3)
-    bottom = np.column_stack([top[:, :2], np.full(len(top), scene.table_height)])
+    bottom = np.column_stack([top[:, :2], np.full(len(top), floor)])
     index = np.arange(len(top)).reshape(grid.shape[:2])
     ring = np.concatenate([index[:, 0], index[-1, 1:], index[-2::-1, -1], index[0, -2::-1]])
     low = len(top)  # bottom vertex = top vertex + low
