@@ -10,6 +10,7 @@ and :data:`MIN_TECHNIQUE_TIME` (enough to resolve a technique's frequency).
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import os
@@ -34,6 +35,7 @@ from massage_opt.problem import Problem
 from massage_opt.safety import PlanCheck, SafetyLimits, check_plan
 from massage_opt.sim.log import RunLog
 from massage_opt.sim.run import StationRun, simulate, simulate_station
+from massage_opt.sim.world import DEFAULT_TISSUE
 from massage_opt.techniques import TECHNIQUE_REGISTRY, get_technique
 from massage_opt.timing import Trajectory, min_duration, retime, session
 from massage_opt.timing.align import align_sessions
@@ -408,6 +410,159 @@ def compare_corrections(
     return out
 
 
+@dataclass(frozen=True)
+class PatientFit:
+    """A patient's tissue as the controller read it in a contact dwell (:func:`fit_patient`).
+
+    Attributes:
+        factor: The patient's tissue stiffness over the body model's [-], assumed the same
+            in every region: ``ratio ** n`` (``n`` the touched region's exponent); 1.0
+            where the ratio lies within the fit's own error (the controller's deadband,
+            ``ESTIMATE_DEADBAND``) or there is no fit.
+        ratio: What the dwell read [-]: the tangent stiffness at the same force over the
+            body model's (a press), or the model's depth at the dwell's force over the
+            measured depth (a stroke); None: no fit (a technique without a dwell fit, too
+            few samples in contact, readings that fit no one tissue).
+        residual: The fit's RMS misfit [N], None without a fit.
+        region: The region touched.
+        body_model: The body model for this patient, ``scene.with_tissue_scaled(factor)``:
+            plan for it (:func:`prepare`) and give it to the controller
+            (:func:`~massage_opt.sim.run.simulate`'s ``body_model``).
+        log: The probe's run: the session's approach, guarded touch and contact dwell.
+    """
+
+    factor: float
+    ratio: float | None
+    residual: float | None
+    region: str
+    body_model: Scene
+    log: RunLog
+
+    @property
+    def safety_events(self) -> list[dict[str, Any]]:
+        """The probe's safety events (a tripped probe's fit is no ground to plan on)."""
+        return [e for e in self.log.events if e.get("kind") == "safety"]
+
+    def __str__(self) -> str:
+        if self.ratio is None:
+            return f"patient fit ({self.region}): none, the body model's tissue is kept"
+        return (f"patient fit ({self.region}): the dwell read {self.ratio:.3f} x the body "
+                f"model's (misfit {self.residual or 0.0:.2f} N RMS): tissue "
+                f"{self.factor:.3g} x as stiff")  # fmt: skip
+
+
+def fit_patient(
+    session: Trajectory,
+    robot: Robot,
+    scene: Scene,
+    *,
+    body_model: Scene | None = None,
+    faults: Iterable[Any] = (),
+    tissue: str = DEFAULT_TISSUE,
+    watchdog: bool = True,
+    seed: int = 0,
+) -> PatientFit:
+    """Touch the patient and read their tissue before the technique: the ``session``'s
+    approach, guarded touch and contact dwell, simulated up to the technique's first
+    sample on the patient (``scene`` with ``faults``, e.g. a stiffness step at 0 s, each
+    fault copied: a fault keeps its state), and the controller's fit of its
+    ``body_model``'s law (default ``scene``) in the dwell (press and push).
+
+    A plan for the body model asks a patient 3x softer for a third of the indentation
+    they need: the correction then has to find the rest within the room the plan leaves
+    the arm (the shipped press on x0.3 tracked at 4.5x its nominal error). Planned for the
+    fitted patient (:attr:`PatientFit.body_model`), the indentation is the plan's own.
+
+    Raises:
+        InvalidInput: A session without a technique phase.
+    """
+    technique = np.flatnonzero(session.phase == "technique")
+    if technique.size == 0:
+        raise InvalidInput("session", "no technique phase",
+                           "a planned session (approach, dwell, technique, retract)")  # fmt: skip
+    end = float(session.t[technique[0]]) + 2.0 * float(session.period)
+    model = scene if body_model is None else body_model
+    log = simulate(session, robot, scene, duration=end, faults=copy.deepcopy(list(faults)),
+                   watchdog=watchdog, seed=seed, tissue=tissue, body_model=model)  # fmt: skip
+    settings = log.meta["controller"]
+    region = session.info.region if session.info is not None and session.info.region else (
+        next(iter(scene.regions)))  # fmt: skip
+    ratio, acted = settings.get("dwell_ratio"), settings.get("stiffness_ratio")
+    factor = 1.0 if ratio is None or not acted else float(acted) ** (
+        model.region(region).tissue.exponent)  # fmt: skip
+    return PatientFit(factor, ratio, settings.get("fit_residual") if ratio is not None else None,
+                      region, model.with_tissue_scaled(factor), log)  # fmt: skip
+
+
+@dataclass
+class PatientPlan:
+    """A technique planned for the patient it will touch (:func:`prepare_for_patient`).
+
+    Attributes:
+        prepared: The last plan, made for the last fit's body model (``prepared.scene``).
+            Simulated on the patient: ``simulate(prepared.session, robot, scene,
+            faults=..., body_model=prepared.scene)``.
+        fits: Every probe's fit, the first on the body model's own plan; the last one
+            read the patient within the fit's error of the model planned for (factor 1)
+            unless ``rounds`` ran out or a probe stopped (:attr:`PatientFit.safety_events`).
+    """
+
+    prepared: Prepared
+    fits: list[PatientFit]
+
+    @property
+    def body_model(self) -> Scene:
+        """The body model the plan was made for (the patient as fitted)."""
+        return self.prepared.scene
+
+    @property
+    def factor(self) -> float:
+        """The fitted patient's tissue stiffness over ``scene``'s [-]."""
+        return math.prod(f.factor for f in self.fits)
+
+
+def prepare_for_patient(
+    technique_or_problem: str | os.PathLike[str] | Problem,
+    robot: Robot,
+    scene: Scene,
+    *,
+    faults: Iterable[Any] = (),
+    tissue: str = DEFAULT_TISSUE,
+    watchdog: bool = True,
+    rounds: int = 3,
+    **options: Any,
+) -> PatientPlan:
+    """Plan a technique for the patient in front of the arm: prepare it for the body model
+    (``scene``), touch the patient (:func:`fit_patient`; in simulation the patient is
+    ``scene`` with ``faults``), and while the dwell reads another tissue than the one
+    planned for, plan again for the fitted patient and touch again (at most ``rounds``
+    touches). ``options`` go to :func:`prepare` (``cache``, ``accept_nearest``,
+    ``min_time``...).
+
+    Why more than one touch: the dwell reads a patient far from the body model with a
+    bias (the shipped push on x0.3 read 0.2), and a patient read within the fit's error
+    of the plan's model leaves the plan's indentation alone.
+
+    Raises:
+        InvalidInput: ``rounds`` < 1. As :func:`prepare` and :func:`fit_patient`.
+    """
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
+        raise InvalidInput("rounds", rounds, "an integer >= 1 (touches of the patient)")
+    faults = list(faults)
+    problem = resolve_problem(technique_or_problem)
+    prepared = prepare(problem, robot, scene, **options)
+    fits: list[PatientFit] = []
+    for _ in range(rounds):
+        fit = fit_patient(prepared.session, robot, scene, body_model=prepared.scene,
+                          faults=faults, tissue=tissue, watchdog=watchdog)  # fmt: skip
+        fits.append(fit)
+        if fit.factor == 1.0 or fit.safety_events:
+            break
+        logger.info("%s", fit)
+        prepared = prepare(problem, robot, fit.body_model, **options)
+    return PatientPlan(prepared, fits)
+
+
 def evaluate(log: RunLog, **options: Any) -> TechniqueEvaluation:
     """A run against the expert: :func:`massage_opt.analysis.evaluate.evaluate_run`."""
     return evaluate_run(log, **options)
@@ -417,12 +572,16 @@ __all__ = [
     "MIN_CYCLES",
     "MIN_TECHNIQUE_TIME",
     "CorrectionRun",
+    "PatientFit",
+    "PatientPlan",
     "Prepared",
     "PreparedStation",
     "compare_corrections",
     "cycles_needed",
     "evaluate",
+    "fit_patient",
     "prepare",
+    "prepare_for_patient",
     "prepare_station",
     "run",
     "run_station",

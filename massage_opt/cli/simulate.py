@@ -14,6 +14,7 @@ import dataclasses
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -24,7 +25,13 @@ from massage_opt.cli import add_cache_option, add_command, plan_cache, progress_
 from massage_opt.errors import FileFormatError, InvalidInput
 from massage_opt.model.body import Scene, default_scene
 from massage_opt.model.robot import Robot, load_robot
-from massage_opt.pipeline import cycles_needed, prepare, session_of
+from massage_opt.pipeline import (
+    PatientPlan,
+    cycles_needed,
+    prepare,
+    prepare_for_patient,
+    session_of,
+)
 from massage_opt.planner import load_plan
 from massage_opt.planner.feasibility import search_progress
 from massage_opt.problem import load_problem
@@ -60,6 +67,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "controller (a patient it was not tuned for)",
     )  # fmt: skip
     parser.add_argument(
+        "--fit-patient", action="store_true",
+        help="touch the patient first (the session's approach and contact dwell), plan for "
+        "the tissue the dwell reads, touch again until it reads the tissue planned for "
+        "(at most 3 touches), then run (a technique or problem source; press and push)",
+    )  # fmt: skip
+    parser.add_argument(
         "--accept-nearest", action="store_true",
         help="if the problem's request is infeasible, plan and run the nearest feasible "
         "motion (default: the problem's accept_nearest)",
@@ -72,11 +85,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def _is_file(source: str) -> bool:
+    """Whether ``source`` names a saved plan or trajectory (not a problem to plan)."""
+    return Path(source).suffix.lower() in (".csv", ".json")
+
+
 def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
           accept_nearest: bool, cache: bool = False) -> Trajectory:  # fmt: skip
     """The session to run from ``source`` (see the module docstring)."""
     path = Path(source)
-    if path.suffix.lower() in (".csv", ".json"):
+    if _is_file(source):
         if not path.is_file():
             raise FileFormatError(str(path), "no such file")
         if path.suffix.lower() == ".json":
@@ -99,6 +117,24 @@ def _load(source: str, robot: Robot, scene: Scene, cycles: int | None,
                        cycles=cycles, cache=cache).session  # fmt: skip
 
 
+def _for_patient(args: argparse.Namespace, robot: Robot, scene: Scene,
+                 patient: list[Any]) -> PatientPlan:  # fmt: skip
+    """``--fit-patient``: the source planned for the patient (``scene`` with the faults
+    ``patient``), touch by touch (:func:`~massage_opt.pipeline.prepare_for_patient`)."""
+    problem = load_problem(args.source)
+    print(f"planning {problem.name} for the patient ...", file=sys.stderr, flush=True)
+    with search_progress(progress_line):
+        planned = prepare_for_patient(
+            problem, robot, scene, faults=patient, tissue=args.tissue,
+            watchdog=not args.no_watchdog, accept_nearest=args.accept_nearest or None,
+            cycles=args.cycles, cache=plan_cache(args),
+        )  # fmt: skip
+    for k, fit in enumerate(planned.fits, 1):
+        print(f"touch {k}: {fit}", file=sys.stderr)
+    print(f"planned for tissue {planned.factor:.3g} x the body model's", file=sys.stderr)
+    return planned
+
+
 def run(args: argparse.Namespace) -> int:
     # before planning and simulating: the run log's place, the GUI's display
     if args.out:
@@ -109,6 +145,10 @@ def run(args: argparse.Namespace) -> int:
         require_display("drop --gui, or run under a display (e.g. xvfb-run massage-opt ...)")
     if args.cycles is not None:
         cycles_needed(1.0, args.cycles)  # a bad count fails before any planning
+    if args.fit_patient and _is_file(args.source):
+        raise InvalidInput("--fit-patient", args.source,
+                           "a technique or problem to plan for the patient (a saved plan "
+                           "or trajectory cannot be planned again)")  # fmt: skip
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InvalidInput("--duration", args.duration, "a simulated time > 0 s")
     cli_faults = [parse_fault(spec) for spec in args.fault]  # a bad spec fails here
@@ -116,8 +156,22 @@ def run(args: argparse.Namespace) -> int:
                     [make_fault("stiffness_step", 0.0, factor=args.tissue_scale)])  # fmt: skip
     robot = load_robot()
     scene = default_scene(robot)
-    source = _load(args.source, robot, scene, args.cycles, args.accept_nearest,
-                   plan_cache(args))
+    planned = model = None
+    if args.fit_patient:  # the patient is the tissue scale, not the injected faults
+        planned = _for_patient(args, robot, scene, tissue_scale)
+        source, model = planned.prepared.session, planned.body_model
+        touched = planned.fits[-1].safety_events
+        if touched:  # the touch stopped: no ground to plan the session on
+            e = touched[0]
+            print(f"!!! SAFETY: the watchdog tripped at t = {e['t']:.3f} s of touch "
+                  f"{len(planned.fits)} ({e['cause']}); the session was not run")  # fmt: skip
+            args.summary = jsonable({"technique": source.info.technique if source.info else None,
+                                     "patient_fits": _fits(planned), "safety_events": touched,
+                                     "completed": False})  # fmt: skip
+            return 1
+    else:
+        source = _load(args.source, robot, scene, args.cycles, args.accept_nearest,
+                       plan_cache(args))  # fmt: skip
     from_file = list(source.meta.get("faults", []))  # the problem file's [[faults]]
     if from_file:
         print(f"faults from the problem file: {', '.join(from_file)}", file=sys.stderr)
@@ -134,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
 
         log = simulate(
             source, robot, scene, duration=args.duration, progress=progress, gui=args.gui,
-            watchdog=not args.no_watchdog, tissue=args.tissue, faults=faults,
+            watchdog=not args.no_watchdog, tissue=args.tissue, faults=faults, body_model=model,
         )  # fmt: skip
     technique = log.technique or "run"
     out = Path(args.out or f"{technique}_run.csv")
@@ -162,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         "real_time_factor": log.meta.get("real_time_factor"),
         "watchdog": not args.no_watchdog, "faults": specs,
         "tissue_scale": args.tissue_scale, "safety_events": safety,
+        "patient_fits": _fits(planned) if planned is not None else None,
+        "planned_for_tissue": planned.factor if planned is not None else None,
         "command_use": log.meta.get("command_use"),
         "first_event": safety[0] if safety else None,
         # judged on the true tissue force (the wrist log saturates at the sensor's range)
@@ -184,3 +240,9 @@ def run(args: argparse.Namespace) -> int:
             f"({safety[0]['cause']}); the protective stop ended the run"
         )
     return 1 if safety else 0
+
+
+def _fits(planned: PatientPlan) -> list[dict[str, Any]]:
+    """Each touch's fit for ``--json``."""
+    return [{"ratio": f.ratio, "factor": f.factor, "residual": f.residual, "region": f.region,
+             "safety_events": f.safety_events} for f in planned.fits]  # fmt: skip

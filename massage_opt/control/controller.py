@@ -379,6 +379,8 @@ class MassageController:
         self._dwell_fit: dict[float, tuple[float, float]] = {}
         self.stiffness_ratio: float | None = None  # what the controller acts on
         self.fitted_ratio: float | None = None  # what the dwell's fit read
+        # what the dwell read, before the deadband: the fit's ratio, a stroke's depth ratio
+        self.dwell_ratio: float | None = None
         self.fit_residual: float | None = None  # its RMS misfit [N]
         # the fit itself: f^(1/n) = slope * depth + intercept (depth [m], f [N])
         self._law: tuple[float, float, float] | None = None
@@ -826,6 +828,7 @@ class MassageController:
             # and 2.04 (x3, the law 2.08) there.
             depth = max(self._dwell_depth + self._x_c, 1e-4)
             ratio = float(np.clip(self._dwell_depth / depth, *ESTIMATE_RANGE))
+        self.dwell_ratio = ratio
         if 1.0 / ESTIMATE_DEADBAND < ratio < ESTIMATE_DEADBAND:
             self.stiffness_ratio = 1.0  # within the fit's own error: the model's tissue
             return
@@ -914,6 +917,7 @@ class MassageController:
             # the patient's tissue against the body model's, from the contact dwell
             "stiffness_ratio": self.stiffness_ratio,
             "fitted_ratio": self.fitted_ratio,
+            "dwell_ratio": self.dwell_ratio,
             "fit_residual": self.fit_residual,
         }  # fmt: skip
         if self.beat is not None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -356,6 +356,16 @@ class Scene:
             return self.regions[name]
         except KeyError:
             raise UnknownName("region", name, self.regions) from None
+
+    def with_tissue_scaled(self, factor: float) -> Scene:
+        """The same body with every region's tissue ``factor`` (> 0) times as stiff:
+        another patient's body model (e.g. one fitted in a contact dwell,
+        :func:`massage_opt.pipeline.fit_patient`); ``factor`` 1 gives this scene."""
+        if positive("factor", factor) == 1.0:
+            return self
+        regions = {name: replace(r, tissue=r.tissue.scaled(factor))
+                   for name, r in self.regions.items()}  # fmt: skip
+        return replace(self, regions=regions)
 
     def target(self, name: str) -> Target:
         """Target by name; :class:`UnknownName` if absent."""

@@ -98,6 +98,7 @@ def simulate(
     learn: bool | None = None,
     correction: str | StrikeCorrection | None = None,
     tissue: str = DEFAULT_TISSUE,
+    body_model: Scene | None = None,
 ) -> RunLog:
     """Execute a session trajectory in PyBullet under the massage controller; record it.
 
@@ -129,6 +130,10 @@ def simulate(
             file's ``[control] correction`` (the session's meta), else ``"depth"``.
         tissue: The tissue model, one of :data:`massage_opt.sim.world.TISSUE_MODELS` (default
             the analytic skin, :data:`~massage_opt.sim.world.DEFAULT_TISSUE`).
+        body_model: The body the controller knows (its tissue law, against which the
+            contact dwell fits the patient), default ``scene``: e.g. a patient's fitted
+            model (:func:`massage_opt.pipeline.fit_patient`), the session planned for it.
+            The world simulates ``scene`` with ``faults``: the patient as they are.
 
     Returns:
         A :class:`RunLog`.
@@ -167,8 +172,8 @@ def simulate(
     try:
         world.command(session.q[0])
         world.tare()
-        loop = _ArmLoop(world.arms[0], session, robot, scene, watchdog or None, world.t,
-                        controller=controller, learn=learn, correction=correction,
+        loop = _ArmLoop(world.arms[0], session, robot, body_model or scene, watchdog or None,
+                        world.t, controller=controller, learn=learn, correction=correction,
                         vibration_amplitude=vibration_amplitude)  # fmt: skip
         wall = _run_loop(world, [loop], [], faults, t_end, progress, own_contact=False)
     finally:
