@@ -19,6 +19,7 @@ ARGS: dict[str, list[str]] = {
     "04_retime_and_export.py": ["{out}"],
     "05_simulate_press.py": ["{out}", "--knots", "30"],
     "06_controller_loop.py": ["--duration", "3"],
+    "07_plan_for_the_patient.py": ["{out}", "--knots", "30"],
 }
 
 
