@@ -8,9 +8,9 @@ The patient is simulated: every region's tissue ``--scale`` times as stiff as th
 model's, unknown to the controller and the planner. Writes OUT_DIR/press_patient_run.csv
 (default: the current folder). Everything printed here is simulated (synthetic) data.
 
-The shipped 200-knot press (the default) rises to its peak at 213 N/s, which a x0.3
-patient cannot be followed at with the body model's plan (measured over 16 s: 1.85 N RMS,
-planned for the patient 0.69 N). A 30-knot plan (``--knots 30``, quick) rises at 35 N/s
+The shipped 200-knot press (the default) rises to its peak at 213 N/s: on a x0.3 patient
+the body model's plan cannot follow that rise (measured over 16 s: 1.85 N RMS; planned
+for the patient, 0.69 N). A 30-knot plan (``--knots 30``, quick) rises at 35 N/s
 and tracks either way.
 """
 
