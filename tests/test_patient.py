@@ -47,6 +47,18 @@ def nominal(robot, scene):
     return out
 
 
+def test_the_shipped_sessions_release_within_the_limits_floor(robot, nominal):
+    """The release into the retract, where the correction decays while the retract's plan
+    uses the limits: before its room counted the retract, joint 2 of the shipped push went
+    to 1.40 of its jerk limit (the press's joint 4: 1.22). Every command of the sessions,
+    approach to retract, within the limits and the correction's 10 % floor."""
+    for name, (_, log) in nominal.items():
+        assert (log.phase == "retract").any()
+        use = command_use(log.q_command, float(log.meta["period"]), robot.limits)
+        assert max(use.velocity, use.acceleration, use.jerk) <= 1.0 + COMMAND_TOLERANCE + 1e-6, (
+            name, use)  # fmt: skip
+
+
 def test_the_body_models_own_patient_is_read_as_it(robot, scene, nominal):
     """On the nominal tissue the touch reads the model within the fit's own error: no
     other plan (the fitted body model is the scene itself)."""

@@ -808,3 +808,31 @@ def test_the_correction_room_is_what_the_plan_leaves_ahead():
     whole = room.whole()
     np.testing.assert_allclose(whole.acceleration, room.acceleration.min(axis=0))
     assert whole.acceleration[0] == pytest.approx(1.0, abs=0.05)  # 4 - max|ddq| of 3
+
+
+
+def test_the_correction_room_counts_the_retract_when_asked():
+    """Out of contact the plan's use does not count (the approach at the limits would
+    leave the landing's correction nothing), but the retract's does with ``retract``: the
+    correction decays through it, and given the whole limit there it asked the shipped
+    push's joint 2 for 1.44 of its jerk limit."""
+    n, k = 1, 300
+    t = np.arange(k) * PERIOD
+    retract = t >= 1.2
+    ddq = np.where(retract, 3.0, 0.0)[:, None] * np.ones(n)
+    dq = np.cumsum(ddq, axis=0) * PERIOD
+    q = np.cumsum(dq, axis=0) * PERIOD
+    traj = Trajectory(t=t, q=q, dq=dq, ddq=ddq, f_d=np.where(retract, 0.0, 20.0),
+                      phase=np.where(retract, "retract", "technique"), period=PERIOD,
+                      joint_names=("a",))  # fmt: skip
+    limits = make_limits(n=n, a=4.0)
+    free = correction_room(limits, traj, floor=0.1, lookahead=0.3)
+    counted = correction_room(limits, traj, floor=0.1, lookahead=0.3, retract=True)
+    np.testing.assert_allclose(free.acceleration[retract], 4.0)
+    np.testing.assert_allclose(counted.acceleration[retract], 1.0, atol=1e-12)  # 4 - 3
+    # before the retract, the room looks ahead into it only when it counts
+    just_before = (t < 1.2) & (t > 1.2 - 0.2)
+    assert np.all(counted.acceleration[just_before] < 1.5)
+    np.testing.assert_allclose(free.acceleration[just_before], 4.0)
+    # the least room over the session (a strike's) is the contact's either way
+    np.testing.assert_allclose(free.whole().acceleration, 4.0)

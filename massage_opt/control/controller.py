@@ -325,7 +325,7 @@ class MassageController:
         self._on_the_spot = kind is not None and kind.motion in ("normal", "hold")
         stroke = kind is not None and kind.motion == "sweep"
         self._room_per_sample = self._on_the_spot or stroke
-        self._room = correction_room(robot.limits, session,
+        self._room = correction_room(robot.limits, session, retract=self._room_per_sample,
                                      lookahead=STROKE_LOOKAHEAD if stroke else LOOKAHEAD)
         self.correction_limits = self._room.whole()
         self._room_k = -1
@@ -1016,21 +1016,27 @@ class CorrectionRoom:
 
 def correction_room(
     limits: JointLimits, traj: Trajectory, floor: float = ROOM_FLOOR, span: float = 0.5,
-    lookahead: float = LOOKAHEAD,
+    lookahead: float = LOOKAHEAD, retract: bool = False,
 ) -> CorrectionRoom:  # fmt: skip
     """What the plan leaves of each joint limit for the controller's correction at each
     sample (at least ``floor`` of it), the correction itself within +-``span`` [rad].
 
     The plan's velocity, acceleration and jerk (finite differences of the acceleration)
-    count on the contact samples, over the next ``lookahead`` [s]: so ``plan +
-    correction`` respects ``limits`` where the controller acts, and the filter has that
-    long to brake to a room that shrinks. Outside contact the correction decays to zero,
-    and the approach and retract (often at the limits) would leave it almost no room.
+    count on the contact samples (``retract``: and the retract's), over the next
+    ``lookahead`` [s]: so ``plan + correction`` respects ``limits`` where the controller
+    acts, and the filter has that long to brake to a room that shrinks. Outside contact the
+    correction decays to zero, and the approach (often at the limits) would leave it almost
+    no room. The retract is where it decays: given the whole limit there, the correction
+    and the retract's plan asked joint 2 for 1.44 of its jerk limit at the shipped push's
+    release (the press's joint 4: 1.22); counted, 1.10 (the floor). The least room over a
+    session (:meth:`CorrectionRoom.whole`, a strike's) is the contact's.
     The shipped press leaves joint 2 10 % of its jerk at its peak's rise and most of it
     elsewhere. With that 10 % over the whole cycle, the correction on x0.3 tissue could
     not follow the release after the peak, and the palm lifted off in the third cycle.
     """
     used = traj.f_d > 0
+    if retract:
+        used = used | (traj.phase == "retract")
     if used.sum() < 2:
         used = np.ones(traj.n_samples, dtype=bool)
     # jerk by differences between successive contact samples, on both samples
