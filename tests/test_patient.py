@@ -136,10 +136,14 @@ def test_the_command_line_plans_for_the_patient(tmp_path, capsys):
     assert "knots = 200" in shipped
     problem = tmp_path / "press30.toml"
     problem.write_text(shipped.replace("knots = 200", "knots = 30"))
-    argv = ["simulate", str(problem), "--tissue-scale", "0.5", "--fit-patient", "--cycles",
-            "1", "--out", str(tmp_path / "run.csv"), "--json"]  # fmt: skip
-    assert main(argv) == 0
-    summary = json.loads(capsys.readouterr().out)
+    argv = ["simulate", str(problem), "--tissue-scale", "0.5", "--cycles", "1", "--out",
+            str(tmp_path / "run.csv"), "--json"]  # fmt: skip
+    assert main(argv) == 0  # planned for the body model: the run says what it read
+    assert "--fit-patient plans for the patient" in capsys.readouterr().err
+    assert main([*argv, "--fit-patient"]) == 0
+    captured = capsys.readouterr()
+    assert "touch 1: patient fit (lumbar)" in captured.err and "note:" not in captured.err
+    summary = json.loads(captured.out)
     fits = summary["patient_fits"]
     assert len(fits) >= 2 and fits[-1]["factor"] == 1.0 and fits[0]["ratio"] < 1.0, fits
     assert 0.35 < summary["planned_for_tissue"] < 0.65, summary["planned_for_tissue"]

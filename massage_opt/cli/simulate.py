@@ -210,6 +210,12 @@ def run(args: argparse.Namespace) -> int:
     onset = min(f.at for f in injected) if injected else None
     outcome = safety_margin(log, scene, fault_at=onset)
     print(outcome)
+    read = log.meta.get("controller", {})
+    if not args.fit_patient and read.get("stiffness_ratio") not in (None, 1.0):
+        # the controller adapted to the patient, within the room of a plan for another one
+        print(f"note: the contact dwell read the tissue {read['dwell_ratio']:.2f} x the body "
+              f"model's (a ratio outside the fit's own error); --fit-patient plans for the "
+              f"patient it reads", file=sys.stderr)  # fmt: skip
     args.summary = jsonable({
         "run_log": str(out), "technique": log.technique, "tissue": args.tissue,
         "simulated_time": log.meta.get("simulated_time"),
