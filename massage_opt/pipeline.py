@@ -468,10 +468,11 @@ def fit_patient(
     fault copied: a fault keeps its state), and the controller's fit of its
     ``body_model``'s law (default ``scene``) in the dwell (press and push).
 
-    A plan for the body model asks a patient 3x softer for a third of the indentation
-    they need: the correction then has to find the rest within the room the plan leaves
-    the arm (the shipped press on x0.3 tracked at 4.5x its nominal error). Planned for the
-    fitted patient (:attr:`PatientFit.body_model`), the indentation is the plan's own.
+    A plan for the body model gives a patient 0.3x as stiff 45 % of the indentation they
+    need (the law's depth goes as the stiffness to the -1/n): the correction then has to
+    find the rest within the room the plan leaves the arm (the shipped press on x0.3
+    tracked at 4.7x its nominal error). Planned for the fitted patient
+    (:attr:`PatientFit.body_model`), the indentation is the plan's own.
 
     Raises:
         InvalidInput: A session without a technique phase.
@@ -494,7 +495,7 @@ def fit_patient(
                       region, model.with_tissue_scaled(factor), log)  # fmt: skip
 
 
-@dataclass
+@dataclass(frozen=True)
 class PatientPlan:
     """A technique planned for the patient it will touch (:func:`prepare_for_patient`).
 
