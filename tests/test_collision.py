@@ -121,6 +121,23 @@ def test_body_distance_matches_brute_force(robot, scene, station):
         assert d.arm_body == pytest.approx(brute, abs=1e-6)
 
 
+def test_a_checked_path_carries_its_bounds_and_finds_every_samples_distance(robot, scene):
+    """``check`` carries each primitive's bound from one configuration to the next, less
+    how far it moved: along a smooth path near the body, with jumps in it, every
+    sample's least body distance is the one measured afresh (to coal's tolerance), with
+    far fewer exact distances."""
+    geometry = StationGeometry([("arm", robot, scene.robot_base)], scene)
+    press = pin.SE3(np.diag([1.0, -1.0, -1.0]), scene.target("shenshu").position - [0, 0, 0.01])
+    low = solve_ik(robot, scene.robot_base.inverse() * press, "palm").q
+    s = np.linspace(0.0, 1.0, 120)[:, None]
+    path = low + 0.15 * np.sin(2 * np.pi * s * np.arange(1, 7)) * np.array([1, -1, 1, -1, 1, -1])
+    path[60:75] += 0.3  # a jump there and back: the bound must follow it
+    checked = geometry.check([path]).arm_body
+    afresh = np.array([geometry.distances([q]).arm_body for q in path])
+    np.testing.assert_allclose(checked, afresh, atol=1e-9)
+    assert checked.min() < 0.2  # the path comes near the body
+
+
 def test_the_body_tiles_hold_every_triangle_of_its_mesh(scene):
     """The search's lower bound is the distance to the union of the tiles: each triangle
     of the body's mesh (skin, walls, bottom) lies in one tile box, so the bound is never

@@ -213,7 +213,10 @@ class StationGeometry:
         self._labels.append(label)
         return self._geom.addGeometryObject(pin.GeometryObject(name, joint, placement, shape))
 
-    def _evaluate(self, q: np.ndarray) -> dict[str, tuple[float, tuple[str, str]]]:
+    def _evaluate(self, q: np.ndarray, previous: _Placed | None = None
+                  ) -> dict[str, tuple[float, tuple[str, str]]]:  # fmt: skip
+        """Every kind's least distance [m] and pair with the arms at ``q``; ``previous``:
+        the arm side as the last configuration left it (its bounds carry over)."""
         pin.forwardKinematics(self._model, self._data, q)
         found = {}
         for kind, gd in self._gdata.items():
@@ -221,33 +224,49 @@ class StationGeometry:
             k = pin.computeDistances(self._geom, gd)
             found[kind] = (gd.distanceResults[k].min_distance, k)
         if "arm_body" in self._ranges:
-            found["arm_body"] = self._body_distance(self._gdata["arm_table"])
+            found["arm_body"] = self._body_distance(self._gdata["arm_table"], previous)
         out = {}
         for kind, (d, k) in found.items():
             i, j = self._pairs[k]
             out[kind] = (float(d), (self._labels[i], self._labels[j]))
         return out
 
-    def _body_distance(self, gd: pin.GeometryData) -> tuple[float, int]:
+    def _body_distance(self, gd: pin.GeometryData, previous: _Placed | None = None
+                       ) -> tuple[float, int]:  # fmt: skip
         """(distance [m], pair index) of the arm side to the body, ``gd`` placed.
 
-        Primitives are measured nearest first by a lower bound (their origin's distance to
-        the nearest of the body's tile boxes, :func:`_tiles`, less their reach) until the
-        bound exceeds the best found: over the low lumbar skin the whole body's box lets
-        through half the primitives.
+        Primitives are measured nearest first by a lower bound until the bound exceeds the
+        best found. The bound: their origin's distance to the nearest of the body's tile
+        boxes (:func:`_tiles`) less their reach (over the low lumbar skin the whole body's
+        box lets through half the primitives), and with ``previous`` (the configuration
+        before, :class:`_Placed`) also its bound less how far any point of the primitive
+        has moved since (distance is 1-Lipschitz in a shape's motion): a session's next
+        sample then needs its nearest primitive measured, and little else. ``previous``
+        becomes this configuration's.
         """
-        p = np.array([gd.oMg[g].translation for g in self._arm_side])
+        placed = [gd.oMg[g] for g in self._arm_side]
+        p = np.array([m.translation for m in placed])
+        turn = np.array([m.rotation for m in placed])
         lo, hi = self._tiles
         gap = p[:, None, :] - np.clip(p[:, None, :], lo, hi)
         bound = np.sqrt(np.min(np.einsum("gtk,gtk->gt", gap, gap), axis=1)) - self._reach
+        if previous is not None and previous.bound is not None:
+            # a point l of the shape (|l| <= reach) moves by at most |dp| + |dR|_F |l|;
+            # less a micrometre: coal's distances are exact to its tolerance
+            moved = (np.linalg.norm(p - previous.p, axis=1)
+                     + np.linalg.norm(turn - previous.turn, axis=(1, 2)) * self._reach)
+            bound = np.maximum(bound, previous.bound - moved - _CARRY_MARGIN)
         pairs = self._ranges["arm_body"]
         best, k_best = math.inf, 0
         for k in np.argsort(bound):
             if bound[k] >= best:
                 break
             d = pin.computeDistance(self._geom, gd, pairs[k]).min_distance
+            bound[k] = d
             if d < best:
                 best, k_best = d, int(k)
+        if previous is not None:
+            previous.p, previous.turn, previous.bound = p, turn, bound
         inside = np.all((p >= self._lo) & (p <= self._hi), axis=1)
         if inside.any():  # the mesh is a shell: an origin inside counts as minus its depth
             depth = np.where(inside, self.scene.surface_height(p[:, 0], p[:, 1]) - p[:, 2], 0.0)
@@ -295,9 +314,14 @@ class StationGeometry:
             raise InvalidInput("trajectories", [q.shape for q in qs], "K >= 1 samples each")
         t = SERVO_PERIOD * np.arange(k) if t is None else finite_array("t", t, (k,))
         minimum = positive("minimum", minimum, allow_zero=True)
-        # a session repeats its cycle sample for sample: each distinct configuration once
-        distinct, index = np.unique(np.concatenate(qs, axis=1), axis=0, return_inverse=True)
-        found = [self._evaluate(q) for q in distinct]
+        # a session repeats its cycle sample for sample: each distinct configuration once,
+        # in the order they first come (each one's bounds carry over to the next)
+        distinct, first, index = np.unique(np.concatenate(qs, axis=1), axis=0,
+                                           return_index=True, return_inverse=True)  # fmt: skip
+        found: list[dict[str, tuple[float, tuple[str, str]]]] = [{}] * len(distinct)
+        placed = _Placed()
+        for i in np.argsort(first):
+            found[i] = self._evaluate(distinct[i], placed)
         rows = [found[i] for i in np.ravel(index)]
         values = {kind: np.array([r.get(kind, (math.inf,))[0] for r in rows]) for kind in KINDS}
         worst = {}
@@ -305,6 +329,21 @@ class StationGeometry:
             s = int(np.argmin(values[kind]))
             worst[kind] = (float(values[kind][s]), float(t[s]), rows[s][kind][1])
         return DistanceCheck(t=t, **values, minimum=minimum, worst=worst)
+
+
+#: What a carried-over bound gives away [m]: coal's distances are exact to its tolerance.
+_CARRY_MARGIN = 1e-6
+
+
+@dataclass
+class _Placed:
+    """The arm side's primitives as the last configuration placed them: origins (G, 3)
+    [m], rotations (G, 3, 3) and each one's lower bound to the body (G,) [m] (exact
+    where measured), None before the first."""
+
+    p: np.ndarray | None = None
+    turn: np.ndarray | None = None
+    bound: np.ndarray | None = None
 
 
 def _reach(shape) -> float:
