@@ -399,7 +399,7 @@ def test_intermittent_dropouts_hold_the_last_sample_part_of_each_period():
         SensorIntermittent(0.0, fraction=1.5)
 
 
-def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
+def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup, caplog):
     """A body moving up into the palm mid-press: the offline envelope (the watchdog, the
     stop at the arm's full limits and the tissue law) gives the speed below which the stop
     alone keeps the true force under the lumbar region's 210 N. It is a lower bound: in
@@ -411,7 +411,10 @@ def test_the_body_speed_envelope_holds_below_it_and_is_left_above_it(setup):
 
     robot, scene, limits, trajs = setup
     traj = trajs["press"]
-    envelope = body_speed_envelope(traj, robot, scene, PRESS_FAULT_AT)
+    with caplog.at_level("WARNING"):
+        envelope = body_speed_envelope(traj, robot, scene, PRESS_FAULT_AT)
+    # its trial speeds trip the watchdog by design: the model's answer, not a run's event
+    assert not [r for r in caplog.records if "safety event" in r.getMessage()]
     assert envelope.limit == 210.0 and envelope.region == "lumbar"
     assert 0.03 < envelope.speed < 0.2, envelope  # measured: 0.070 m/s
     assert np.all(envelope.peaks[envelope.speeds < envelope.speed] <= 210.0)

@@ -238,7 +238,8 @@ def body_speed_envelope(
     limit = limits.force_limit(region, tool)
     q = np.asarray(session.q[k], dtype=float)
     retract = _Retract(robot, tool, scene, q, here.normal, period, horizon=400)
-    watchdog = Watchdog(limits, robot.limits, period, region, tool)
+    # quiet: each trial speed trips it, which is the model's answer, not a run's event
+    watchdog = Watchdog(limits, robot.limits, period, region, tool, quiet=True)
     kwargs = dict(tissue=tissue, depth0=float(tissue.depth_for_force(f_d)), retract=retract,
                   detect=_Trip(watchdog, q, f_d), period=period, travel=travel,
                   delay=int(delay_periods))  # fmt: skip

@@ -176,6 +176,8 @@ class Watchdog:
         plausible_margin: How far [N] the compressive reading may fall under the
             ``expected_force`` while it is above the contact-lost level.
         fit_tolerance: Largest ``fit_residual`` [N] (:data:`FIT_TOLERANCE`).
+        quiet: Do not log the events (an offline model's trial runs, which trip it by
+            design); they are recorded all the same.
     """
 
     def __init__(
@@ -202,6 +204,7 @@ class Watchdog:
         direction_samples: int = 3,
         plausible_margin: float = PLAUSIBLE_MARGIN,
         fit_tolerance: float = FIT_TOLERANCE,
+        quiet: bool = False,
     ) -> None:
         if not isinstance(limits, SafetyLimits):
             raise InvalidInput("limits", type(limits).__name__, "a SafetyLimits")
@@ -237,6 +240,7 @@ class Watchdog:
         self.direction_samples = int(direction_samples)
         self.plausible_margin = positive("plausible_margin", plausible_margin)
         self.fit_tolerance = positive("fit_tolerance", fit_tolerance)
+        self.quiet = bool(quiet)
         self.events: list[SafetyEvent] = []
         self.reset()
 
@@ -289,7 +293,7 @@ class Watchdog:
             events += self._check_sensor_and_force(t, inp)
         out = [SafetyEvent(t, cause, values) for cause, values in events]
         if out:
-            for e in out:
+            for e in out if not self.quiet else ():
                 log.warning("safety event at t=%.3f s: %s %s", e.t, e.cause, e.values)
             self.events.extend(out)
             self.tripped = True
