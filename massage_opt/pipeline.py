@@ -443,6 +443,11 @@ class PatientFit:
         """The probe's safety events (a tripped probe's fit is no ground to plan on)."""
         return [e for e in self.log.events if e.get("kind") == "safety"]
 
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able summary: ratio, factor, residual [N], region and safety events."""
+        return {"ratio": self.ratio, "factor": self.factor, "residual": self.residual,
+                "region": self.region, "safety_events": self.safety_events}  # fmt: skip
+
     def __str__(self) -> str:
         if self.ratio is None:
             return f"patient fit ({self.region}): none, the body model's tissue is kept"
@@ -486,8 +491,7 @@ def fit_patient(
     log = simulate(session, robot, scene, duration=end, faults=copy.deepcopy(list(faults)),
                    watchdog=watchdog, seed=seed, tissue=tissue, body_model=model)  # fmt: skip
     settings = log.meta["controller"]
-    region = session.info.region if session.info is not None and session.info.region else (
-        next(iter(scene.regions)))  # fmt: skip
+    region = session.info.region or next(iter(scene.regions))  # as simulate() judges it
     ratio, acted = settings.get("dwell_ratio"), settings.get("stiffness_ratio")
     factor = 1.0 if ratio is None or not acted else float(acted) ** (
         model.region(region).tissue.exponent)  # fmt: skip

@@ -166,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"!!! SAFETY: the watchdog tripped at t = {e['t']:.3f} s of touch "
                   f"{len(planned.fits)} ({e['cause']}); the session was not run")  # fmt: skip
             args.summary = jsonable({"technique": source.info.technique if source.info else None,
-                                     "patient_fits": _fits(planned), "safety_events": touched,
+                                     "patient_fits": [f.as_dict() for f in planned.fits],
+                                     "safety_events": touched,
                                      "completed": False})  # fmt: skip
             return 1
     else:
@@ -222,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
         "real_time_factor": log.meta.get("real_time_factor"),
         "watchdog": not args.no_watchdog, "faults": specs,
         "tissue_scale": args.tissue_scale, "safety_events": safety,
-        "patient_fits": _fits(planned) if planned is not None else None,
+        "patient_fits": [f.as_dict() for f in planned.fits] if planned is not None else None,
         "planned_for_tissue": planned.factor if planned is not None else None,
         "command_use": log.meta.get("command_use"),
         "first_event": safety[0] if safety else None,
@@ -246,9 +247,3 @@ def run(args: argparse.Namespace) -> int:
             f"({safety[0]['cause']}); the protective stop ended the run"
         )
     return 1 if safety else 0
-
-
-def _fits(planned: PatientPlan) -> list[dict[str, Any]]:
-    """Each touch's fit for ``--json``."""
-    return [{"ratio": f.ratio, "factor": f.factor, "residual": f.residual, "region": f.region,
-             "safety_events": f.safety_events} for f in planned.fits]  # fmt: skip

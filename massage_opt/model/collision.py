@@ -180,10 +180,9 @@ class StationGeometry:
                 gd.deactivateAllCollisionPairs()
                 for k in self._ranges[kind]:
                     gd.activateCollisionPair(k)
-        (x0, x1), (y0, y1) = scene.extent
-        self._lo = np.array([x0, y0, scene.table_height])
-        self._hi = np.array([x1, y1, float(np.max(mesh.vertices()[:, 2]))])
         self._tiles = _tiles(grid, scene.table_height)
+        # the body's box: the tiles' together
+        self._lo, self._hi = self._tiles[0].min(axis=0), self._tiles[1].max(axis=0)
         self._arm_side = [i for i, _ in kinds["arm_body"]]
         self._reach = np.array([_reach(self._geom.geometryObjects[i].geometry)
                                 for i in self._arm_side])  # fmt: skip
