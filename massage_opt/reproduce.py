@@ -57,6 +57,7 @@ from massage_opt.analysis.plots import plot_hands, plot_joints, plot_recordings,
 from massage_opt.analysis.reference import EXPERT
 from massage_opt.analysis.replay import replay_run
 from massage_opt.analysis.safety import SafetyMargin, safety_margin
+from massage_opt.control.correction import CORRECTIONS
 from massage_opt.errors import (
     FileFormatError,
     InvalidInput,
@@ -446,12 +447,7 @@ def _run(
     stage = folder.stage()  # each technique writes its own files there as it finishes
     options = {"quick": quick, "watchdog": bool(watchdog), "arms": arms, "tissue": tissue,
                "cache": cache, "outputs": stage, "plots": plots}  # fmt: skip
-    if jobs > 1 and len(techniques) > 1:
-        done = _in_processes(techniques, robot, scene, options, jobs, say)
-    else:
-        robot = load_robot() if robot is None else robot
-        scene = default_scene(robot) if scene is None else scene
-        done = {name: _technique(name, robot, scene, say=say, **options) for name in techniques}
+    done = _schedule(techniques, robot, scene, options, jobs, say)
     logs = {name: d.run for name, d in done.items()}
     plans = {name: d.plan for name, d in done.items()}
     timings = {name: d.times for name, d in done.items()}
@@ -565,32 +561,41 @@ class _TechniqueRun:
     files: dict[str, Path] = field(default_factory=dict)  # what it wrote, by role
 
 
-def _technique(
-    name: str,
-    robot: Any,
-    scene: Any,
-    *,
-    quick: bool,
-    watchdog: bool,
-    arms: int,
-    tissue: str,
-    say: Callable[[str], None],
-    cache: PlanCache | None = None,
-    outputs: Path | None = None,
-    plots: bool = True,
-) -> _TechniqueRun:
-    """Plan, simulate and (for the beat) compare the strike corrections of one technique;
-    write its run logs and (``plots``) its figures and 3D replay into ``outputs``."""
+@dataclass
+class _Planned:
+    """One technique planned (what the plan task returns, in this process or a worker):
+    its one-arm ``prepared`` or its station's ``ready``, the plan (a station's first arm's)
+    and the scene it was made in."""
+
+    name: str
+    plan: Any
+    plan_scene: Any
+    prepared: Prepared | None
+    ready: PreparedStation | None
+    times: dict[str, float]
+    from_cache: bool
+
+    @property
+    def one_arm(self) -> Prepared:
+        """The one-arm session the beat's strike corrections run (a station's first arm's)."""
+        if self.ready is not None:
+            return next(iter(self.ready.prepared.values()))
+        assert self.prepared is not None
+        return self.prepared
+
+
+def _plan_technique(name: str, robot: Any, scene: Any, *, quick: bool, arms: int,
+                    cache: PlanCache | None, say: Callable[[str], None],
+                    **_: Any) -> _Planned:  # fmt: skip
+    """Plan one technique (a station's plan for the two-arm beat) for its reproduce run."""
     lengths: dict[str, Any] = {"min_time": QUICK_TIME if quick else MIN_TECHNIQUE_TIME,
                                "min_cycles": QUICK_CYCLES if quick else MIN_CYCLES}  # fmt: skip
-    station_run = summary = None
-    corrections: dict[str, Any] | None = None
-    times: dict[str, float] = {}
     t0 = time.perf_counter()
     problem = load_problem(name)
     two = arms > 1 and get_technique(name).alternate
     say(f"[{name}] planning ({problem.source or name})" + (" on two arms" if two else ""))
     hits = 0 if cache is None else cache.hits
+    ready = prepared = None
     with search_progress(lambda line: say(f"[{name}] {line}")):
         if two:
             station = load_station(arms, robot=robot, scene=scene)
@@ -602,34 +607,49 @@ def _technique(
             prepared = prepare(problem, robot, scene, accept_nearest=True, cache=cache,
                                **lengths)  # fmt: skip
             p, plan_scene = prepared.plan, scene
-    times["plan"] = time.perf_counter() - t0
+    times = {"plan": time.perf_counter() - t0}
     from_cache = cache is not None and cache.hits > hits
     say(
         f"[{name}] planned in {times['plan']:.1f} s"
         + (" (from the plan cache)" if from_cache else "")
         + f": {p.info.used.frequency:.3g} Hz"
-        + (f" per arm, {ready.rate:.3g} Hz at the station" if two else "")
+        + (f" per arm, {ready.rate:.3g} Hz at the station" if ready is not None else "")
         + (" (nearest feasible)" if p.info.accepted_nearest else "")
     )
+    return _Planned(name, p, plan_scene, prepared, ready, times, from_cache)
+
+
+def _run_technique(planned: _Planned, robot: Any, scene: Any, *, watchdog: bool, tissue: str,
+                   say: Callable[[str], None], outputs: Path | None = None, plots: bool = True,
+                   **_: Any) -> _TechniqueRun:  # fmt: skip
+    """Simulate one planned technique; write its run logs and (``plots``) its figures and
+    3D replay into ``outputs``. A one-arm beat's run is also its own correction's entry
+    (``corrections``); the other corrections are tasks of their own (:func:`_correction`)."""
+    name, ready, times = planned.name, planned.ready, dict(planned.times)
+    station_run = summary = None
+    corrections: dict[str, Any] | None = None
 
     def sim_progress(t: float, t_end: float, name: str = name) -> None:
         say(f"[{name}] simulating {t:5.1f} / {t_end:.1f} s")
 
     t2 = time.perf_counter()
-    if two:
+    if ready is not None:
         station_run = run_station(ready, progress=sim_progress, watchdog=bool(watchdog),
                                   tissue=tissue)  # fmt: skip
         run = station_run.combined
         summary = station_summary(ready, station_run, name)
     else:
-        run = run_prepared(prepared, progress=sim_progress, watchdog=bool(watchdog),
+        run = run_prepared(planned.prepared, progress=sim_progress, watchdog=bool(watchdog),
                            tissue=tissue)  # fmt: skip
     times["simulate"] = time.perf_counter() - t2
-    if get_technique(name).position_mode:  # the beat: each strike correction, one arm
-        corrections = beat_corrections(next(iter(ready.prepared.values())) if two
-                                       else prepared, None if two else run,
-                                       watchdog=bool(watchdog), say=say,
-                                       tissue=tissue)  # fmt: skip
+    if get_technique(name).position_mode and ready is None:  # its run is one correction's
+        own = run.meta["beat_correction"]
+        corrections = {
+            c: _correction(planned, c, robot, scene, watchdog=watchdog, tissue=tissue)
+            if c != own else {**_correction_entry(compare_corrections(
+                planned.one_arm, (c,), reuse={c: run})[c], run), "wall_time": 0.0}
+            for c in CORRECTIONS
+        }  # fmt: skip
     say(
         f"[{name}] simulated {run.meta['simulated_time']:.1f} s in {times['simulate']:.1f} s "
         f"({run.meta['real_time_factor']:.2f}x real time)"
@@ -646,10 +666,49 @@ def _technique(
     say(f"[{name}] {margin}")
     if "command_use" in run.meta:
         say(f"[{name}] {CommandUse.from_dict(run.meta['command_use'])}")
+    p, plan_scene = planned.plan, planned.plan_scene
     files = {} if outputs is None else _files(name, run, station_run, p, plan_scene, robot,
                                               scene, outputs, plots, say)  # fmt: skip
     return _TechniqueRun(run, p, times, safety, summary, station_run, corrections, plan_scene,
-                         margin, from_cache, files)  # fmt: skip
+                         margin, planned.from_cache, files)  # fmt: skip
+
+
+def _correction(planned: _Planned, correction: str, robot: Any, scene: Any, *, watchdog: bool,
+                tissue: str, **_: Any) -> dict[str, Any]:  # fmt: skip
+    """One strike correction's run of the beat's one-arm session, as its entry in
+    ``report.json``'s ``corrections`` (with ``wall_time`` [s], the run's)."""
+    t0 = time.perf_counter()
+    runs = compare_corrections(planned.one_arm, (correction,), watchdog=bool(watchdog),
+                               tissue=tissue)  # fmt: skip
+    return {**_correction_entry(runs[correction], None), "wall_time": time.perf_counter() - t0}
+
+
+def _correction_entry(run: Any, main: Any) -> dict[str, Any]:
+    return {**run.summary(), "reused": run.log is main}
+
+
+def corrections_report(entries: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The beat's strike corrections side by side (``report.json`` ``corrections``): per
+    correction (in :data:`~massage_opt.control.correction.CORRECTIONS`' order) its Table I
+    cells and the peak-force error of every strike (one arm's session of the beat run with
+    each: :func:`~massage_opt.pipeline.compare_corrections`); ``line`` for the table (no
+    wall time in it, so that two runs write the same table); ``wall_time`` [s] what their
+    runs took together (in the progress line and the report; reproduce's own run of a
+    one-arm beat, reused for its correction, adds none)."""
+    out: dict[str, Any] = {}
+    wall = 0.0
+    for name in CORRECTIONS:
+        if name in entries:
+            entry = dict(entries[name])
+            wall += entry.pop("wall_time", 0.0)
+            out[name] = entry
+    out["wall_time"] = wall
+    out["line"] = "beat strike corrections (one arm, same session): " + "; ".join(
+        f"{name} {e['score']}/{e['total']} cells, peak-force error (desired - measured) "
+        f"mean {e['peak_error']['mean']:+.2f} N, mean |e| {e['peak_error']['mean_abs']:.2f} N "
+        f"over {len(e['strikes'])} strikes" for name, e in out.items() if isinstance(e, dict)
+    )  # fmt: skip
+    return out
 
 
 def _files(name: str, run: Any, station_run: StationRun | None, p: Any, plan_scene: Any,
@@ -679,15 +738,58 @@ def _files(name: str, run: Any, station_run: StationRun | None, p: Any, plan_sce
     return files
 
 
-def _worker(name: str, robot: Any, scene: Any, options: dict[str, Any], lines: Any
-            ) -> _TechniqueRun:  # fmt: skip
-    """:func:`_technique` in a worker process; its progress lines go to the ``lines`` queue."""
+#: What a reproduce run is made of: each task's function, called with its inputs, the
+#: robot, the scene and the run's options (keyword).
+_TASKS: dict[str, Callable[..., Any]] = {
+    "plan": _plan_technique,
+    "run": _run_technique,
+    "correction": _correction,
+}
+
+#: About how long each task takes [s] (both cores busy, plans from the cache, at the
+#: shipped lengths, 2026-12-25): a free worker takes the longest one ready, every plan
+#: first (a plan makes its technique's other tasks ready).
+_COST = {("plan", "beat"): 1.0, ("run", "beat"): 12.0, ("run", "push"): 9.0,
+         ("run", "press"): 8.5, ("run", "vibrate"): 8.0, ("correction", "beat"): 4.0}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Task:
+    """One piece of a reproduce run: ``_TASKS[kind](*inputs, robot, scene, **options)``."""
+
+    kind: str
+    technique: str
+    inputs: tuple[Any, ...] = ()
+
+    @property
+    def priority(self) -> tuple[int, float]:
+        return (self.kind != "plan", -_COST.get((self.kind, self.technique), 0.0))
+
+
+def _follow(task: _Task, result: Any) -> list[_Task]:
+    """The tasks ``task``'s result makes ready: a plan's run and, for the two-arm beat, one
+    task per strike correction (a one-arm beat's run makes them itself: its run is one)."""
+    if task.kind != "plan":
+        return []
+    follow = [_Task("run", task.technique, (result,))]
+    if get_technique(task.technique).position_mode and result.ready is not None:
+        follow += [_Task("correction", task.technique, (result, name)) for name in CORRECTIONS]
+    return follow
+
+
+def _do(task: _Task, robot: Any, scene: Any, options: dict[str, Any],
+        say: Callable[[str], None]) -> Any:  # fmt: skip
+    return _TASKS[task.kind](*task.inputs, robot, scene, say=say, **options)
+
+
+def _worker(task: _Task, robot: Any, scene: Any, options: dict[str, Any], lines: Any) -> Any:
+    """A task in a worker process; its progress lines go to the ``lines`` queue."""
     robot = load_robot() if robot is None else robot
     scene = default_scene(robot) if scene is None else scene
-    return _technique(name, robot, scene, say=lines.put, **options)
+    return _do(task, robot, scene, options, lines.put)
 
 
-def _in_processes(
+def _schedule(
     techniques: Sequence[str],
     robot: Any,
     scene: Any,
@@ -695,28 +797,59 @@ def _in_processes(
     jobs: int,
     say: Callable[[str], None],
 ) -> dict[str, _TechniqueRun]:
-    """Each technique in a worker process (``jobs`` at a time, started fresh: ``spawn``,
-    not a fork of a process whose BLAS and solver threads may hold locks), the heaviest
-    first; the workers' progress lines are passed on as they come."""
-    context = multiprocessing.get_context("spawn")
-    order = sorted(techniques, key=lambda n: -_COST.get(n, 0))
-    with context.Manager() as manager:
-        lines = manager.Queue()
-        with ProcessPoolExecutor(max_workers=min(jobs, len(order)), mp_context=context) as pool:
-            futures = {n: pool.submit(_worker, n, robot, scene, options, lines) for n in order}
-            try:
-                pending = set(futures.values())
-                while pending:
-                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+    """Every task of the run, ``jobs`` at a time: in this process (``jobs`` 1), else in
+    worker processes (started fresh: ``spawn``, not a fork of a process whose BLAS and
+    solver threads may hold locks), the workers' progress lines passed on as they come.
+    The beat's station run and its strike corrections are tasks of their own, so that the
+    two workers share the work evenly."""
+    ready = [_Task("plan", name, (name,)) for name in techniques]
+    runs: dict[str, _TechniqueRun] = {}
+    entries: dict[str, dict[str, dict[str, Any]]] = {}
+
+    def take() -> _Task:
+        ready.sort(key=lambda t: t.priority)
+        return ready.pop(0)
+
+    def done(task: _Task, result: Any) -> None:
+        ready.extend(_follow(task, result))
+        if task.kind == "run":
+            runs[task.technique] = result
+            entries.setdefault(task.technique, {}).update(result.corrections or {})
+        elif task.kind == "correction":
+            entries.setdefault(task.technique, {})[task.inputs[1]] = result
+
+    if jobs == 1:
+        while ready:
+            task = take()
+            done(task, _do(task, robot, scene, options, say))
+    else:
+        context = multiprocessing.get_context("spawn")
+        with context.Manager() as manager:
+            lines = manager.Queue()
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+                running: dict[Any, _Task] = {}
+                try:
+                    while ready or running:
+                        while ready and len(running) < jobs:
+                            task = take()
+                            running[pool.submit(_worker, task, robot, scene, options,
+                                                lines)] = task  # fmt: skip
+                        finished, _ = wait(running, timeout=0.2, return_when=FIRST_COMPLETED)
+                        _drain(lines, say)
+                        for future in finished:
+                            # a task's error is the run's
+                            done(running.pop(future), future.result())
                     _drain(lines, say)
-                    for future in finished:
-                        future.result()  # a worker's error is this run's
-                _drain(lines, say)
-            except BaseException:
-                for future in futures.values():
-                    future.cancel()
-                raise
-    return {n: futures[n].result() for n in techniques}
+                except BaseException:
+                    for future in running:
+                        future.cancel()
+                    raise
+    for name, found in entries.items():
+        if found:
+            runs[name].corrections = corrections_report(found)
+            line = runs[name].corrections["line"]
+            say(f"{line}; {runs[name].corrections['wall_time']:.0f} s added")
+    return {name: runs[name] for name in techniques}
 
 
 def _drain(lines: Any, say: Callable[[str], None]) -> None:
@@ -725,42 +858,6 @@ def _drain(lines: Any, say: Callable[[str], None]) -> None:
             say(lines.get_nowait())
         except queue.Empty:
             return
-
-
-#: Relative cost of each technique's share (planning and simulation, measured at the
-#: defaults): the process pool starts the heaviest first.
-_COST = {"beat": 4, "push": 3, "press": 2, "vibrate": 2}
-
-
-def beat_corrections(
-    prepared: Prepared,
-    main: Any = None,
-    *,
-    watchdog: bool = True,
-    say: Callable[[str], None] | None = None,
-    tissue: str = DEFAULT_TISSUE,
-) -> dict[str, Any]:
-    """The beat's strike corrections side by side (``report.json`` ``corrections``): one
-    arm's session of the beat run with each (``"depth"``, ``"paper-eq4"``:
-    :func:`~massage_opt.pipeline.compare_corrections`), ``main`` (reproduce's own run of that
-    session, single-arm only) reused for its correction. Per correction its Table I cells
-    and the peak-force error of every strike; ``line`` for the table (no wall time in it,
-    so that two runs write the same table); ``wall_time`` [s] the time this added to the
-    run (in the progress line and the report)."""
-    t0 = time.perf_counter()
-    reuse = {main.meta["beat_correction"]: main} if main is not None else None
-    runs = compare_corrections(prepared, reuse=reuse, watchdog=watchdog, tissue=tissue)
-    out: dict[str, Any] = {name: {**r.summary(), "reused": r.log is main}
-                           for name, r in runs.items()}  # fmt: skip
-    out["wall_time"] = time.perf_counter() - t0
-    out["line"] = "beat strike corrections (one arm, same session): " + "; ".join(
-        f"{name} {e['score']}/{e['total']} cells, peak-force error (desired - measured) "
-        f"mean {e['peak_error']['mean']:+.2f} N, mean |e| {e['peak_error']['mean_abs']:.2f} N "
-        f"over {len(e['strikes'])} strikes" for name, e in out.items() if isinstance(e, dict)
-    )  # fmt: skip
-    if say is not None:
-        say(f"{out['line']}; {out['wall_time']:.0f} s added")
-    return out
 
 
 def station_summary(ready: PreparedStation, run: StationRun, technique: str) -> dict[str, Any]:

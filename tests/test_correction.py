@@ -157,16 +157,23 @@ def test_short_beat_with_each_correction_keeps_the_joint_limits(prepared):
 
 
 def test_the_corrections_line_of_the_table_has_no_wall_time(prepared):
-    """reproduce's table carries the corrections' line: no wall time in it, so that two
-    runs write the same table; the progress line says the time."""
+    """Each strike correction is a task of reproduce's run (the two-arm beat's, on a
+    worker of its own): its entry carries its run's wall time, and the table's line the
+    entries join into has none, so that two runs write the same table; the report's
+    wall time is the runs' sum."""
     from massage_opt.pipeline import session_of
-    from massage_opt.reproduce import beat_corrections
+    from massage_opt.reproduce import _correction, _Planned, corrections_report
 
     beat = prepared["beat"]
     short = dataclasses.replace(beat, session=session_of(beat.cycle, beat.robot, beat.scene,
                                                          cycles=2))  # fmt: skip
-    lines: list[str] = []
-    out = beat_corrections(short, say=lines.append)
+    planned = _Planned("beat", short.plan, short.scene, short, None, {}, False)
+    entries = {name: _correction(planned, name, beat.robot, beat.scene, watchdog=True,
+                                 tissue="surface")
+               for name in reversed(tuple(CORRECTIONS))}  # fmt: skip
+    assert all(e["wall_time"] > 0 and e["reused"] is False for e in entries.values())
+    out = corrections_report(entries)
+    assert list(out)[: len(CORRECTIONS)] == list(CORRECTIONS)  # the registry's order
     assert all(f"{name} " in out["line"] for name in CORRECTIONS)
-    assert "s added" not in out["line"]
-    assert lines == [f"{out['line']}; {out['wall_time']:.0f} s added"]
+    assert "s added" not in out["line"] and "wall" not in str(out["depth"])
+    assert out["wall_time"] == pytest.approx(sum(e["wall_time"] for e in entries.values()))

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from massage_opt.control.correction import CORRECTIONS
 from massage_opt.errors import UnknownName
 from massage_opt.model.body import default_scene
 from massage_opt.sim.sensors import ForcePlate, WristSensor
@@ -370,6 +371,44 @@ def test_parallel_reproduce_is_the_sequential_one(tiny, tmp_path):
     for entry in (sequential, parallel):
         entry.pop("meta")  # the run's wall time and real-time factor differ
     assert parallel == sequential
+
+
+def test_the_schedule_splits_the_two_arm_beat_into_tasks(monkeypatch):
+    """reproduce's tasks: every plan first (the beat's, the costliest, before the
+    others), then the runs and the beat's strike corrections, the longest first; a
+    two-arm beat's corrections are tasks of their own, joined into its run's report entry
+    (each correction once, in the registry's order, their wall times summed)."""
+    from massage_opt import reproduce as rp
+
+    order: list[tuple[str, str]] = []
+
+    def plan(name, robot, scene, **_):
+        order.append(("plan", name))
+        return rp._Planned(name, None, None, None, "a station" if name == "beat" else None,
+                           {"plan": 0.0}, False)  # fmt: skip
+
+    def run(planned, robot, scene, **_):
+        order.append(("run", planned.name))
+        return rp._TechniqueRun(planned.name, None, {}, [])
+
+    def correction(planned, name, robot, scene, **_):
+        order.append(("correction", name))
+        return {"score": 1, "total": 7, "strikes": [0.1], "wall_time": 2.0,
+                "peak_error": {"mean": 0.5, "mean_abs": 0.5}}  # fmt: skip
+
+    monkeypatch.setattr(rp, "_TASKS", {"plan": plan, "run": run, "correction": correction})
+    lines: list[str] = []
+    done = rp._schedule(("press", "beat", "vibrate"), None, None, {}, 1, lines.append)
+    assert list(done) == ["press", "beat", "vibrate"]
+    assert order[:3] == [("plan", "beat"), ("plan", "press"), ("plan", "vibrate")]
+    runs = [name for kind, name in order[3:] if kind == "run"]
+    assert runs == ["beat", "press", "vibrate"]  # 12, 8.5 then 8 s: the longest first
+    assert sorted(n for kind, n in order if kind == "correction") == sorted(CORRECTIONS)
+    corrections = done["beat"].corrections
+    assert list(corrections)[: len(CORRECTIONS)] == list(CORRECTIONS)
+    assert corrections["wall_time"] == 2.0 * len(CORRECTIONS)
+    assert done["press"].corrections is None
+    assert lines == [f"{corrections['line']}; {corrections['wall_time']:.0f} s added"]
 
 
 class _Stiffness:
