@@ -8,12 +8,15 @@ import dataclasses
 import shutil
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from massage_opt.analysis.page import read_report, write_page
 from massage_opt.analysis.replay import replay_run
 from massage_opt.cli import main
 from massage_opt.errors import FileFormatError, InvalidInput, OutputError
+from massage_opt.model.body import default_scene
+from massage_opt.model.robot import load_robot
 
 pytestmark = pytest.mark.xdist_group("tiny-reproduce")  # the one quick reproduce (conftest)
 
@@ -91,3 +94,62 @@ def test_every_key_of_the_report_is_in_its_schema(tiny):
     keys = [*report, *entry, *entry["tracking"]["plate"], *report["plans"]["press"]]
     missing = sorted({k for k in keys if f"`{k}" not in schema})
     assert missing == [], missing
+
+
+def test_the_replay_keyframes_are_meshcats_own(tiny):
+    """The replay sets each visual's and the arrow's keyframes on the animation's clips at
+    once; they are the ones ``viz.display`` into meshcat's ``anim.at_frame`` writes (the
+    way the replay made them before, frame by frame): the same clips in the same order,
+    the same tracks and keys, the values within 1e-12 (meshcat takes a quaternion from a
+    4x4 eigendecomposition, the replay from Pinocchio's)."""
+    import meshcat
+    from meshcat.animation import Animation
+    from pinocchio.visualize import MeshcatVisualizer
+
+    from massage_opt.analysis import replay as rp
+
+    result, _, _ = tiny
+    log = result.logs["press"]
+    robot = load_robot()
+    scene = default_scene(robot)
+    track = rp._Track("arm", robot, scene.robot_base, np.asarray(log.t), np.asarray(log.q),
+                      np.asarray(log.tool_pose)[:, :3], np.asarray(log.true_force))  # fmt: skip
+    rows = np.arange(0, len(log.t), 37)
+    lowered = []
+    for fast in (True, False):
+        vis = meshcat.Visualizer(window=rp._SceneRecorder())
+        geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path),
+                                         pin.GeometryType.VISUAL,
+                                         package_dirs=[str(robot.urdf_path.parent)])  # fmt: skip
+        viz = MeshcatVisualizer(robot.model, None, geometry)
+        viz.initViewer(viewer=vis)
+        viz.loadViewerModel(rootNodeName="arm")
+        anim = Animation(default_framerate=25.0)
+        if fast:
+            rp._animate(anim, vis, viz, track, rows)
+            rp._animate_arrow(anim, vis["arm_force"], scene, track, rows)
+        else:  # meshcat's frames, as the replay wrote them before
+            for k, i in enumerate(rows):
+                with anim.at_frame(vis, k) as frame:
+                    viz.viewer = frame
+                    viz.display(track.q[i])
+                    tool = track.tool[i]
+                    inward = -scene.surface_normal(float(tool[0]), float(tool[1]))
+                    length = max(float(track.force[i]), 0.0) * rp.FORCE_SCALE
+                    frame["arm_force"].set_transform(
+                        rp._translation(tool + inward * length / 2) @ rp._rotation_y_to(inward))
+                    frame["arm_force"].set_property("scale", "vector3",
+                                                    [1.0, max(length, 1e-4), 1.0])  # fmt: skip
+        lowered.append(anim.lower())
+    fast, slow = lowered
+    assert [c["path"] for c in fast] == [c["path"] for c in slow]
+    assert len(fast) == len(geometry.geometryObjects) + 1 and fast[-1]["path"] == "/meshcat/arm_force"
+    for a, b in zip(fast, slow, strict=True):
+        assert a["clip"]["fps"] == b["clip"]["fps"]
+        for ta, tb in zip(a["clip"]["tracks"], b["clip"]["tracks"], strict=True):
+            assert (ta["name"], ta["type"]) == (tb["name"], tb["type"])
+            assert [k["time"] for k in ta["keys"]] == [k["time"] for k in tb["keys"]]
+            va = np.array([k["value"] for k in ta["keys"]])
+            vb = np.array([k["value"] for k in tb["keys"]])
+            assert va.shape == vb.shape == (len(rows), 4 if ta["type"] == "quaternion" else 3)
+            np.testing.assert_allclose(va, vb, rtol=0, atol=1e-12)

@@ -258,12 +258,8 @@ def _write(
             mg.Cylinder(1.0, _ARROW_RADIUS), mg.MeshLambertMaterial(color=_COLOURS["force"])
         )
         rows = np.clip(np.searchsorted(track.t, frames), 0, len(track.t) - 1)
-        for k, i in enumerate(rows):
-            with anim.at_frame(vis, k) as frame:
-                viz.viewer = frame  # the visualizer writes this frame's placements
-                viz.display(track.q[i])
-                _place_arrow(frame[arrow], scene, track.tool[i], float(track.force[i]), True)
-        viz.viewer = vis  # what shows before the animation plays: its first frame
+        _animate(anim, vis, viz, track, rows)
+        _animate_arrow(anim, vis[arrow], scene, track, rows)
         viz.display(track.q[rows[0]])
         _place_arrow(vis[arrow], scene, track.tool[rows[0]], float(track.force[rows[0]]))
         peak = max(peak, float(np.max(track.force)))
@@ -285,6 +281,63 @@ def _write(
         source,
         len(text.encode()),
     )
+
+
+def _animate(anim: Any, vis: Any, viz: Any, track: _Track, rows: np.ndarray) -> None:
+    """The arm's keyframes: each visual's pose at each frame (the log's rows ``rows``),
+    as ``viz.display`` into meshcat's ``anim.at_frame`` writes them (a position and a
+    quaternion track per visual, in the visuals' order), set on the clips at once: through
+    meshcat's frames each pose cost a 4x4 eigendecomposition (``quaternion_from_matrix``)
+    and a sorted insert, most of a replay's time."""
+    from meshcat.animation import AnimationClip, AnimationTrack
+
+    model, data = viz.model, viz.data
+    geometry, placed = viz.visual_model, viz.visual_data
+    count = len(geometry.geometryObjects)
+    positions: list[list[list[float]]] = [[] for _ in range(count)]
+    turns: list[list[list[float]]] = [[] for _ in range(count)]
+    for i in rows:
+        pin.forwardKinematics(model, data, track.q[i])
+        pin.updateGeometryPlacements(model, data, geometry, placed)
+        for g in range(count):
+            placement = placed.oMg[g]
+            positions[g].append(placement.translation.tolist())
+            turns[g].append(_js_quaternion(placement.rotation))
+    keys = list(range(len(rows)))
+    for g, obj in enumerate(geometry.geometryObjects):
+        node = vis[viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)]
+        anim.clips[node.path] = AnimationClip({
+            "position": AnimationTrack("position", "vector3", list(keys), positions[g]),
+            "quaternion": AnimationTrack("quaternion", "quaternion", list(keys), turns[g]),
+        }, fps=anim.default_framerate)  # fmt: skip
+
+
+def _animate_arrow(anim: Any, node: Any, scene: Scene, track: _Track, rows: np.ndarray) -> None:
+    """The force arrow's keyframes (:func:`_place_arrow`'s, animated): its pose, and its
+    length as a scale track."""
+    from meshcat.animation import AnimationClip, AnimationTrack
+
+    positions, turns, scales = [], [], []
+    for i in rows:
+        tool, force = track.tool[i], float(track.force[i])
+        inward = -scene.surface_normal(float(tool[0]), float(tool[1]))
+        length = max(force, 0.0) * FORCE_SCALE
+        positions.append((tool + inward * length / 2).tolist())
+        turns.append(_js_quaternion(_rotation_y_to(inward)[:3, :3]))
+        scales.append([1.0, max(length, 1e-4), 1.0])  # the cylinder is 1 m long
+    keys = list(range(len(rows)))
+    anim.clips[node.path] = AnimationClip({
+        "position": AnimationTrack("position", "vector3", list(keys), positions),
+        "quaternion": AnimationTrack("quaternion", "quaternion", list(keys), turns),
+        "scale": AnimationTrack("scale", "vector3", list(keys), scales),
+    }, fps=anim.default_framerate)  # fmt: skip
+
+
+def _js_quaternion(rotation: np.ndarray) -> list[float]:
+    """A rotation matrix's quaternion as three.js takes it (x, y, z, w), w >= 0 (as
+    meshcat's ``quaternion_from_matrix`` gives it)."""
+    x, y, z, w = pin.Quaternion(rotation).coeffs().tolist()
+    return [-x, -y, -z, -w] if w < 0.0 else [x, y, z, w]
 
 
 def _draw_room(vis: Any, mg: Any, scene: Scene, tracks: list[_Track]) -> None:
@@ -314,20 +367,14 @@ def _draw_room(vis: Any, mg: Any, scene: Scene, tracks: list[_Track]) -> None:
             node.set_transform(_translation([x, y, z / 2]) @ upright)
 
 
-def _place_arrow(
-    node: Any, scene: Scene, tool: np.ndarray, force: float, animated: bool = False
-) -> None:
+def _place_arrow(node: Any, scene: Scene, tool: np.ndarray, force: float) -> None:
     """The arrow from the tool into the body along the skin normal, ``FORCE_SCALE`` m per
     N (the force the hand presses with; the skin is drawn translucent to show it)."""
     inward = -scene.surface_normal(float(tool[0]), float(tool[1]))
     length = max(force, 0.0) * FORCE_SCALE
     matrix = _translation(tool + inward * length / 2) @ _rotation_y_to(inward)
     stretch = max(length, 1e-4)  # the cylinder is 1 m long
-    if animated:  # a frame keeps position and quaternion; the length is a scale track
-        node.set_transform(matrix)
-        node.set_property("scale", "vector3", [1.0, stretch, 1.0])
-    else:
-        node.set_transform(matrix @ np.diag([1.0, stretch, 1.0, 1.0]))
+    node.set_transform(matrix @ np.diag([1.0, stretch, 1.0, 1.0]))
 
 
 def _aim_camera(vis: Any, scene: Scene) -> None:
