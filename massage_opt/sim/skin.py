@@ -434,6 +434,9 @@ class SkinSurface(TissueModel):
         every region meets the deepest probe's region, ``deepest``)."""
         index = self.scene.region_index(x, y)
         index = np.where(index < 0, self._regions.index(deepest), index)
+        if (index == index[0]).all():  # one region under the hand: nearly every evaluation
+            region = self._regions[int(index[0])]
+            return [(float(w.sum()), region.name, region.tissue)]
         return [(float(w[index == r].sum()), region.name, region.tissue)
                 for r, region in enumerate(self._regions) if (index == r).any()]  # fmt: skip
 
