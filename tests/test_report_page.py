@@ -143,7 +143,8 @@ def test_the_replay_keyframes_are_meshcats_own(tiny):
         lowered.append(anim.lower())
     fast, slow = lowered
     assert [c["path"] for c in fast] == [c["path"] for c in slow]
-    assert len(fast) == len(geometry.geometryObjects) + 1 and fast[-1]["path"] == "/meshcat/arm_force"
+    assert len(fast) == len(geometry.geometryObjects) + 1  # every visual, then the arrow
+    assert fast[-1]["path"] == "/meshcat/arm_force"
     for a, b in zip(fast, slow, strict=True):
         assert a["clip"]["fps"] == b["clip"]["fps"]
         for ta, tb in zip(a["clip"]["tracks"], b["clip"]["tracks"], strict=True):
