@@ -12,12 +12,16 @@ is infeasible; the feasibility search and its figures are printed at the end).
 "ok": every run converged AND met the template at the knots (sigma <= 1) AND the
 independent Pinocchio check found no violation above 1e-6 ("max viol").
 
-Usage: python benchmarks/bench_ocp.py [--knots N] [--repeats R] [--techniques press,push]
+Usage: python benchmarks/bench_ocp.py [--knots N [N ...]] [--repeats R] [--techniques press,push]
+
+``--knots 30 60 100 200`` prints each technique and solver at each N, in one run: how the
+build, the solves and the iterations grow with the knots.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import time
 
@@ -63,7 +67,8 @@ def bench(technique, solver, robot, scene, knots, repeats, period=None, amplitud
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--knots", type=int, default=None, help="N (default: each problem's)")
+    ap.add_argument("--knots", type=int, nargs="+", default=None,
+                    help="N, or several (default: each problem's)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--techniques", default="press,push,vibrate,beat")
     ap.add_argument("--solvers", default="ipopt,fatrop")
@@ -74,7 +79,8 @@ def main() -> None:
     beat_meta = None
     if "beat" in techniques:
         t0 = time.perf_counter()
-        nearest = plan("beat", robot, scene, knots=args.knots, accept_nearest=True)
+        nearest = plan("beat", robot, scene, knots=args.knots and args.knots[0],
+                       accept_nearest=True)  # fmt: skip
         beat_meta = dict(nearest.info.as_dict(), **nearest.meta,
                          search_wall=time.perf_counter() - t0)  # fmt: skip
     print(f"OCP benchmark, median of {args.repeats} runs (times in ms; build includes the "
@@ -86,14 +92,14 @@ def main() -> None:
     print("-" * len(head))
     for tech in techniques:
         problem = load_problem(tech)
-        knots = args.knots or problem.solver.knots
         period = amplitude = None
         if tech == "beat":
             # the paper's robot beat at 1.00 Hz (Table II) with the full 16.5 cm stroke:
             # feasible from a cold start (the nearest feasible ~1.42 Hz comes from the
             # feasibility OCPs, which a cold-start benchmark of the fit would not measure)
             period = 1.0 / BEAT_BENCH_FREQUENCY
-        for solver in args.solvers.split(","):
+        for knots, solver in itertools.product(args.knots or [problem.solver.knots],
+                                               args.solvers.split(",")):  # fmt: skip
             r = bench(tech, solver, robot, scene, knots, args.repeats, period, amplitude)
             print(
                 f"{tech:<9} {solver:<7} {knots:>4} {r['build'] * 1e3:>8.0f} "
@@ -114,10 +120,10 @@ def main() -> None:
             f"{beat_meta['search_wall']:.1f} s); nearest used: {used['frequency']:.3f} Hz, "
             f"{used['amplitude'] * 100:.2f} cm"
         )
-    try:
-        plan("beat", robot, scene, knots=args.knots)
-    except InfeasibleTechnique as exc:
-        print(f"InfeasibleTechnique raised without accept_nearest: {exc}")
+        try:
+            plan("beat", robot, scene, knots=args.knots and args.knots[0])
+        except InfeasibleTechnique as exc:
+            print(f"InfeasibleTechnique raised without accept_nearest: {exc}")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from massage_opt.control.correction import CORRECTIONS
-from massage_opt.errors import UnknownName
+from massage_opt.errors import InvalidInput, UnknownName
 from massage_opt.model.body import default_scene
 from massage_opt.sim.sensors import ForcePlate, WristSensor
 from massage_opt.sim.tissue import TissueLayer
@@ -103,6 +103,21 @@ def test_tissue_reproduces_region_law(client, shape):
         pb.stepSimulation(physicsClientId=client)
         forces.append(layer.plate_force)
     assert np.std(forces) < 0.01 * np.mean(forces)
+
+
+def test_a_patch_layer_beyond_pybullets_links_is_refused(client):
+    """PyBullet keeps at most 127 links of a body and drops the rest silently: a grid
+    finer than that is refused with one line that names a spacing which fits, and builds
+    nothing; the spacing it names does fit."""
+    scene = default_scene()
+    with pytest.raises(InvalidInput) as info:
+        TissueLayer(client, scene, (0.3, 0.6), (-0.1, 0.2), patch_size=0.02)
+    message = str(info.value)
+    assert "at most 127 patches" in message and "\n" not in message
+    assert pb.getNumBodies(physicsClientId=client) == 0
+    wider = float(message.split("about ")[1].split(" m")[0])
+    layer = TissueLayer(client, scene, (0.3, 0.6), (-0.1, 0.2), patch_size=wider + 1e-3)
+    assert 100 < layer.n <= 127 and pb.getNumJoints(layer.body, physicsClientId=client) == layer.n
 
 
 def test_region_stiffness_factor_scales_force(client):

@@ -39,18 +39,22 @@ from __future__ import annotations
 
 import abc
 import logging
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from massage_opt._validate import finite_array, positive
-from massage_opt.errors import UnknownName
+from massage_opt.errors import InvalidInput, UnknownName
 from massage_opt.model.body import Scene
 
 log = logging.getLogger(__name__)
 
 PATCH_MASS = 0.05  # [kg] light, so the patch follows the tool without ringing
+#: The most patches one layer holds: PyBullet's multibody keeps at most 127 links and
+#: drops the rest without a word (its joint calls then fail on the missing ones).
+MAX_PATCHES = 127
 _REST_STIFFNESS = 3000.0  # [N/m] holds a patch at rest when nothing presses it
 _REST_DAMPING = 25.0  # [N*s/m] about critical for the patch on its rest spring
 _STOP_STIFFNESS = 2.0e5  # [N/m] past the tissue's thickness: the bone / table
@@ -191,6 +195,14 @@ class TissueLayer(TissueModel):
         self.normals = np.array(normals)
         self.regions = tuple(regions)
         self.n = len(regions)
+        if self.n > MAX_PATCHES:
+            wider = self.patch_size * math.sqrt(self.n / MAX_PATCHES)
+            raise InvalidInput(
+                "patch_size", patch_size,
+                f"a spacing that gives at most {MAX_PATCHES} patches (PyBullet's most links "
+                f"of a body): {self.n} over x {xr.tolist()}, y {yr.tolist()} m; about "
+                f"{wider:.3f} m or more, or the analytic skin (tissue='surface')",
+            )  # fmt: skip
         self._cell_xy = np.array(cells, dtype=int).reshape(-1, 2)  # grid cell of each patch
         self._k = np.array([scene.regions[r].tissue.stiffness for r in regions])
         self._n_exp = np.array([scene.regions[r].tissue.exponent for r in regions])
