@@ -319,12 +319,10 @@ def _animate_arrow(anim: Any, node: Any, scene: Scene, track: _Track, rows: np.n
 
     positions, turns, scales = [], [], []
     for i in rows:
-        tool, force = track.tool[i], float(track.force[i])
-        inward = -scene.surface_normal(float(tool[0]), float(tool[1]))
-        length = max(force, 0.0) * FORCE_SCALE
-        positions.append((tool + inward * length / 2).tolist())
-        turns.append(_js_quaternion(_rotation_y_to(inward)[:3, :3]))
-        scales.append([1.0, max(length, 1e-4), 1.0])  # the cylinder is 1 m long
+        centre, turn, length = _arrow(scene, track.tool[i], float(track.force[i]))
+        positions.append(centre.tolist())
+        turns.append(_js_quaternion(turn[:3, :3]))
+        scales.append([1.0, length, 1.0])
     keys = list(range(len(rows)))
     anim.clips[node.path] = AnimationClip({
         "position": AnimationTrack("position", "vector3", list(keys), positions),
@@ -367,14 +365,20 @@ def _draw_room(vis: Any, mg: Any, scene: Scene, tracks: list[_Track]) -> None:
             node.set_transform(_translation([x, y, z / 2]) @ upright)
 
 
-def _place_arrow(node: Any, scene: Scene, tool: np.ndarray, force: float) -> None:
+def _arrow(scene: Scene, tool: np.ndarray, force: float) -> tuple[np.ndarray, np.ndarray, float]:
     """The arrow from the tool into the body along the skin normal, ``FORCE_SCALE`` m per
-    N (the force the hand presses with; the skin is drawn translucent to show it)."""
+    N (the force the hand presses with; the skin is drawn translucent to show it): its
+    centre (3,) [m], the rotation (4, 4) taking meshcat's cylinder axis (y) along it, and
+    its length [m] (at least 0.1 mm: the 1 m cylinder is scaled to it)."""
     inward = -scene.surface_normal(float(tool[0]), float(tool[1]))
     length = max(force, 0.0) * FORCE_SCALE
-    matrix = _translation(tool + inward * length / 2) @ _rotation_y_to(inward)
-    stretch = max(length, 1e-4)  # the cylinder is 1 m long
-    node.set_transform(matrix @ np.diag([1.0, stretch, 1.0, 1.0]))
+    return tool + inward * length / 2, _rotation_y_to(inward), max(length, 1e-4)
+
+
+def _place_arrow(node: Any, scene: Scene, tool: np.ndarray, force: float) -> None:
+    """Place the arrow (:func:`_arrow`) at ``node``, scaled to its length."""
+    centre, turn, length = _arrow(scene, tool, force)
+    node.set_transform(_translation(centre) @ turn @ np.diag([1.0, length, 1.0, 1.0]))
 
 
 def _aim_camera(vis: Any, scene: Scene) -> None:
