@@ -441,7 +441,7 @@ class PatientFit:
     @property
     def safety_events(self) -> list[dict[str, Any]]:
         """The probe's safety events (a tripped probe's fit is no ground to plan on)."""
-        return [e for e in self.log.events if e.get("kind") == "safety"]
+        return self.log.safety_events
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able summary: ratio, factor, residual [N], region and safety events."""

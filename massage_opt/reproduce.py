@@ -655,7 +655,7 @@ def _run_technique(planned: _Planned, robot: Any, scene: Any, *, watchdog: bool,
         f"({run.meta['real_time_factor']:.2f}x real time)"
     )
     safety = [{"t": float(e["t"]), "cause": e["cause"], "values": e["values"]}
-              for e in run.events if e.get("kind") == "safety"]  # fmt: skip
+              for e in run.safety_events]  # fmt: skip
     if watchdog:
         say(f"[{name}] safety events: {len(safety)}")
         for e in safety:
@@ -784,8 +784,6 @@ def _do(task: _Task, robot: Any, scene: Any, options: dict[str, Any],
 
 def _worker(task: _Task, robot: Any, scene: Any, options: dict[str, Any], lines: Any) -> Any:
     """A task in a worker process; its progress lines go to the ``lines`` queue."""
-    robot = load_robot() if robot is None else robot
-    scene = default_scene(robot) if scene is None else scene
     return _do(task, robot, scene, options, lines.put)
 
 

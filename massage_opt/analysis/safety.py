@@ -105,7 +105,7 @@ def safety_margin(
 
 def _first_safety_event(log: Any) -> dict[str, Any] | None:
     """The run's first safety event (a run-log event dict), or None."""
-    return next((e for e in log.events if e.get("kind") == "safety"), None)
+    return next(iter(log.safety_events), None)
 
 
 def periods_to_stop(log: Any, fault_at: float) -> int | None:

@@ -91,7 +91,7 @@ def handler(args: argparse.Namespace) -> int:
             reference=EXPERT if technique else None,
             title=f"{args.recording}",
         )
-    safety = [e for e in log.events if e.get("kind") == "safety"] if log is not None else []
+    safety = log.safety_events if log is not None else []
     if args.json:
         out = {
             "file": args.recording,

@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
         print(result.expert.table())
         for channel, err in result.tracking.items():
             print(f"tracking ({channel}): RMS {err.rms:.2f} N, max {err.max:.2f} N")
-    safety = [e for e in log.events if e.get("kind") == "safety"]
+    safety = log.safety_events
     # margins and periods to the stop from the first --fault's onset (--tissue-scale is
     # the patient, not a fault)
     onset = min(f.at for f in injected) if injected else None

@@ -116,9 +116,14 @@ class RunLog:
         return self.phase == phase
 
     @property
+    def safety_events(self) -> list[dict[str, Any]]:
+        """The run's safety events (``kind`` "safety": ``t`` [s], ``cause``, ``values``)."""
+        return [e for e in self.events if e.get("kind") == "safety"]
+
+    @property
     def tripped(self) -> bool:
         """Whether a safety event stopped the run."""
-        return any(e.get("kind") == "safety" for e in self.events)
+        return bool(self.safety_events)
 
     def columns(self) -> list[str]:
         """CSV column names (:func:`run_log_columns`)."""

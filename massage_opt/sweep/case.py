@@ -195,7 +195,7 @@ def _judged(log: RunLog, scene: Scene, fault_at: float | None) -> dict[str, Any]
         if tracking is not None:
             out.update(tracking_rms=tracking.rms, tracking_max=tracking.max)
     margin = safety_margin(log, scene)  # the whole run: a patient can hurt before a fault
-    safety = [e for e in log.events if e.get("kind") == "safety"]
+    safety = log.safety_events
     first = margin.first_event
     out.update(
         peak_true_force=margin.peak_true_force, peak_time=margin.peak_time,
